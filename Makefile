@@ -1,0 +1,66 @@
+# akhcfs-sumo. Every target sets up the virtual environment on first use (no separate step needed).
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+AKHCFS := $(VENV)/bin/akhcfs
+STAMP := $(VENV)/.installed
+# torch is installed explicitly first: 2.13.0 is the CPU build this project is tested with (a bare `torch`
+# requirement can pull a multi-GB CUDA build). Override, e.g. TORCH="torch==2.14.1", where needed.
+TORCH ?= torch==2.13.0
+
+SCENARIO ?= HAAA
+CONTROLLER ?= cacc
+EVENTS ?=
+EVENT ?=
+SPLIT ?= test
+STEPS ?=
+PYTEST_ARGS ?=
+
+.PHONY: setup test test-fast lint experiment gui bench net data help clean
+
+help:
+	@echo "make experiment SCENARIO=HAAA CONTROLLER=cacc [EVENTS=N]   headless runs of every test event"
+	@echo "make test                                                  the whole test suite (slow tests too)"
+	@echo "make gui SCENARIO=HAAA EVENT=<id>                          one run in sumo-gui"
+	@echo "make bench | lint | setup | net | data"
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet "$(TORCH)"
+	$(PY) -m pip install --quiet -e '.[dev,fast]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest $(PYTEST_ARGS)
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -m "not slow" $(PYTEST_ARGS)
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check src tests benchmarks
+
+experiment: $(STAMP)
+	$(AKHCFS) experiment --scenario $(SCENARIO) --controller $(CONTROLLER) --split $(SPLIT) \
+		$(if $(EVENTS),--events $(EVENTS))
+
+gui: $(STAMP)
+	$(AKHCFS) gui --scenario $(SCENARIO) --controller $(CONTROLLER) $(if $(EVENT),--event $(EVENT)) \
+		$(if $(STEPS),--steps $(STEPS))
+
+bench: $(STAMP)
+	$(AKHCFS) bench --out benchmarks
+
+# Rebuild the SUMO network from its sources (tests check the committed one is what this produces).
+net: $(STAMP)
+	cd sumo_net && ../$(VENV)/bin/netconvert -c netconvert.netccfg
+
+# Rebuild the shipped catalogue from the dev sources in ../shared (not needed to run anything).
+data: $(STAMP)
+	$(AKHCFS) data build
+
+clean:
+	rm -rf .pytest_cache .ruff_cache experiments/results/tmp*

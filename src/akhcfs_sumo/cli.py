@@ -1,0 +1,237 @@
+"""The ``akhcfs`` command line. Every subcommand has ``--help``; bad input exits with status 2 and one line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from akhcfs_sumo.errors import ConfigError, UserError
+from akhcfs_sumo.paths import CONTROLLERS_DIR, DEFAULT_CATALOGUE, DEFAULT_SHARED, EXPERIMENTS_DIR
+
+
+def deep_merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    """Recursively merge mapping ``extra`` into a copy of ``base``."""
+    out = dict(base)
+    for k, v in extra.items():
+        out[k] = deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def build_config(controller: str | None, config_path: str | None, overrides: list[str]) -> Any:
+    """Config = experiments/default.yaml + controllers/<controller>.yaml + --config FILE + --set overrides."""
+    from akhcfs_sumo.config import Config, apply_overrides, from_dict, read_yaml
+
+    data: dict[str, Any] = {}
+    default = EXPERIMENTS_DIR / "default.yaml"
+    if default.is_file():
+        data = read_yaml(default)
+    if controller:
+        cpath = CONTROLLERS_DIR / f"{controller}.yaml"
+        if cpath.is_file():
+            data = deep_merge(data, read_yaml(cpath))
+    if config_path:
+        data = deep_merge(data, read_yaml(config_path))
+    return from_dict(Config, apply_overrides(data, overrides))
+
+
+def load_data(path: str | None) -> Any:
+    """The event catalogue: the shipped one by default, else a user's file or folder (``--data``)."""
+    from akhcfs_sumo.data.events import load_catalogue
+
+    if path is None:
+        return load_catalogue(DEFAULT_CATALOGUE)
+    try:
+        from akhcfs_sumo.data.build import load_events
+    except ImportError:  # pragma: no cover - the data layer always ships load_events
+        return load_catalogue(path)
+    return load_events(path)
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--data", default=None, metavar="PATH",
+                   help="events: a catalogue folder, an original NGSIM trajectory file (feet) or an SI per-event "
+                        "CSV (docs/data_format.md); default: the shipped catalogue")
+    p.add_argument("--config", default=None, metavar="YAML", help="extra YAML config merged over the defaults")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one config key, e.g. --set reward.x_max=80 (repeatable)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the run (recorded with every result)")
+
+
+def cmd_experiment(args: argparse.Namespace) -> int:
+    """Run a controller on every event of a split in the given scenarios."""
+    from akhcfs_sumo.controllers import available
+    from akhcfs_sumo.experiment import ExperimentSpec, run_experiment, select_events, summary_table
+    from akhcfs_sumo.experiment import format_table
+    from akhcfs_sumo.scenarios import expand_scenarios
+
+    scenarios = expand_scenarios(args.scenario, n_followers=args.followers)
+    controller = args.controller.lower()
+    if controller not in available():
+        raise ConfigError(f"unknown controller {args.controller!r}; available: {', '.join(available())}")
+    cfg = build_config(controller, args.config, args.overrides)
+    cat = load_data(args.data)
+    events = select_events(cat, args.split if (cat.split_of or args.split == "all") else "all", args.events,
+                           args.event_id)
+    name = args.name or f"{controller}_{'-'.join(scenarios) if len(scenarios) < 4 else 'all'}"
+    if any(c in name for c in "/\\") or name.startswith("."):
+        raise UserError(f"--name {name!r}: must be a plain folder name")
+    out = Path(args.out) if args.out else EXPERIMENTS_DIR / "results" / name
+    spec = ExperimentSpec(controller, tuple(scenarios), tuple(events), args.seed, out, cat.data_version,
+                          args.data or str(DEFAULT_CATALOGUE.relative_to(DEFAULT_CATALOGUE.parents[1])),
+                          args.split)
+    df = run_experiment(spec, cfg, progress=not args.no_progress)
+    tab = summary_table(df)
+    n_runs = df.drop_duplicates(["scenario", "event_id"]).shape[0]
+    print(f"\n{controller}: {n_runs} runs in {', '.join(scenarios)}; "
+          f"collisions: {int(df['collision'].sum())}; results in {out}/results.csv\n")
+    print(format_table(tab))
+    return 0
+
+
+def cmd_gui(args: argparse.Namespace) -> int:
+    """Open sumo-gui on one run (same code path as the headless run)."""
+    from akhcfs_sumo.controllers import make_controller
+    from akhcfs_sumo.scenarios import parse_scenario
+    from akhcfs_sumo.sim.cosim import SumoPlatoon
+    from akhcfs_sumo.sim.run import run_event
+
+    scenario = parse_scenario(args.scenario)
+    cfg = build_config(args.controller, args.config, args.overrides)
+    cat = load_data(args.data)
+    event = cat[args.event] if args.event else (cat.subset("test")[0] if cat.split_of else cat[0])
+    controller = make_controller(args.controller, cfg)
+    backend = SumoPlatoon(cfg, gui=True, extra_args=["--delay", str(args.delay)])
+    shot = Path(args.screenshot) if args.screenshot else None
+    if shot is not None:
+        shot.parent.mkdir(parents=True, exist_ok=True)
+    seen = {"n": 0}
+
+    def on_step(state: Any) -> None:
+        seen["n"] += 1
+        if seen["n"] == 1:
+            backend.track_head()
+        if shot is not None and seen["n"] == max(1, args.steps - 1):
+            backend.screenshot(shot)
+
+    res = run_event(event, scenario, controller, cfg, seed=args.seed, backend=backend, max_steps=args.steps,
+                    on_step=on_step)
+    backend.close()
+    print(f"gui: event {event.event_id}, scenario {scenario}, {res.steps} steps, collision: {res.collision}"
+          + (f"; screenshot {shot}" if shot else ""))
+    return 0
+
+
+def cmd_data(args: argparse.Namespace) -> int:
+    """Build the shipped catalogue from ../shared, or describe a catalogue / data file."""
+    if args.data_cmd == "build":
+        from akhcfs_sumo.data.build import build_default_catalogue
+
+        cat = build_default_catalogue(Path(args.shared), Path(args.out), seed=args.seed)
+        counts = {s: sum(1 for v in cat.split_of.values() if v == s) for s in sorted(set(cat.split_of.values()))}
+        print(f"catalogue: {len(cat)} events {counts}, data version {cat.data_version}, written to {args.out}")
+        return 0
+    cat = load_data(args.data)
+    import numpy as np
+
+    durations = np.array([e.duration for e in cat])
+    print(f"{len(cat)} events, data version {cat.data_version}")
+    if cat.split_of:
+        for s in sorted(set(cat.split_of.values())):
+            print(f"  {s}: {sum(1 for v in cat.split_of.values() if v == s)}")
+    sources: dict[str, int] = {}
+    for e in cat:
+        sources[e.source] = sources.get(e.source, 0) + 1
+    print("  sources: " + ", ".join(f"{k} {v}" for k, v in sorted(sources.items())))
+    print(f"  duration: {durations.min():.1f}-{durations.max():.1f} s (median {np.median(durations):.1f}); "
+          f"longest travel {max(e.travel for e in cat):.0f} m")
+    return 0
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    """Print the mixed scenarios."""
+    from akhcfs_sumo.scenarios import mixed_scenarios
+
+    print(" ".join(mixed_scenarios(args.followers)))
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Run the benchmarks and write benchmarks/results.json and benchmarks/RESULTS.md."""
+    from akhcfs_sumo.bench import main as bench_main
+
+    return bench_main(quick=args.quick, out_dir=Path(args.out))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``akhcfs``."""
+    p = argparse.ArgumentParser(prog="akhcfs", description="AK-HCFS car-following co-simulation in SUMO")
+    sub = p.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
+
+    e = sub.add_parser("experiment", help="run a controller on every event of a split in some scenarios",
+                       description="Headless libsumo runs of every event of a split in each scenario; writes "
+                                   "experiments/results/<name>/ (results.csv, run.json, summary.md) and resumes "
+                                   "an interrupted run.")
+    e.add_argument("--scenario", default="HAAA", help="H/A string (first letter = first follower), a comma list, "
+                                                       "or 'all' (15 four-follower / 7 three-follower scenarios)")
+    e.add_argument("--controller", default="cacc", help="controller name (cacc, ...)")
+    e.add_argument("--followers", type=int, default=4, help="followers per platoon for 'all' (3 or 4)")
+    e.add_argument("--split", default="test", help="train, test or all")
+    e.add_argument("--events", type=int, default=None, metavar="N", help="only the first N events of the split")
+    e.add_argument("--event-id", action="append", default=None, metavar="ID", help="run only this event (repeat)")
+    e.add_argument("--name", default=None, help="results folder name (default <controller>_<scenario>)")
+    e.add_argument("--out", default=None, help="results folder (default experiments/results/<name>)")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_common(e)
+    e.set_defaults(func=cmd_experiment)
+
+    g = sub.add_parser("gui", help="open sumo-gui on one run", description="Run one event in sumo-gui (libsumo "
+                                                                           "drives it); optional screenshot.")
+    g.add_argument("--scenario", default="HAAA", help="H/A string")
+    g.add_argument("--event", default=None, help="event id (default: the first test event)")
+    g.add_argument("--controller", default="cacc", help="controller name")
+    g.add_argument("--steps", type=int, default=None, help="stop after N steps")
+    g.add_argument("--delay", type=int, default=20, help="sumo-gui delay per step [ms]")
+    g.add_argument("--screenshot", default=None, metavar="PNG", help="write a screenshot of the view at the end")
+    _add_common(g)
+    g.set_defaults(func=cmd_gui)
+
+    d = sub.add_parser("data", help="build or describe event catalogues")
+    dsub = d.add_subparsers(dest="data_cmd", required=True, metavar="ACTION")
+    b = dsub.add_parser("build", help="rebuild the shipped catalogue from the dev sources in ../shared")
+    b.add_argument("--shared", default=str(DEFAULT_SHARED), help="folder holding data/ngsim/ (default ../shared)")
+    b.add_argument("--out", default=str(DEFAULT_CATALOGUE), help="catalogue folder to write")
+    b.add_argument("--seed", type=int, default=0, help="seed of the train/test split")
+    b.set_defaults(func=cmd_data)
+    i = dsub.add_parser("info", help="describe a catalogue or data file")
+    i.add_argument("--data", default=None, metavar="PATH", help="catalogue folder or data file (default shipped)")
+    i.set_defaults(func=cmd_data)
+
+    s = sub.add_parser("scenarios", help="list the mixed scenarios")
+    s.add_argument("--followers", type=int, default=4, help="3 or 4")
+    s.set_defaults(func=cmd_scenarios)
+
+    bn = sub.add_parser("bench", help="run the benchmarks (writes benchmarks/results.json and RESULTS.md)")
+    bn.add_argument("--quick", action="store_true", help="short version (for CI smoke)")
+    bn.add_argument("--out", default="benchmarks", help="output folder")
+    bn.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: parse, run, turn user errors into one line on stderr and exit status 2."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except UserError as exc:
+        print(f"akhcfs: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("akhcfs: interrupted; finished runs are kept, rerun the same command to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

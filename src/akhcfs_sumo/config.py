@@ -1,0 +1,302 @@
+"""Typed, frozen configuration: every parameter with its unit, loaded from YAML with strict checking.
+
+Every section is a frozen dataclass whose fields carry a one-line docstring (unit in brackets). YAML files in
+``experiments/`` and ``controllers/`` are loaded with :func:`load_config`; unknown keys and wrong types raise
+:class:`~akhcfs_sumo.errors.ConfigError` naming the key. Command-line overrides use dotted keys
+(``--set reward.x_max=80``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import types
+import typing
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
+
+import yaml
+
+from akhcfs_sumo.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """Geometry shared by every vehicle of the platoon."""
+
+    length: float = 5.0
+    """vehicle length L of every vehicle (leader, humans, AVs) [m]; paper_readings R3"""
+
+
+@dataclass(frozen=True)
+class IDMConfig:
+    """Human driver: SUMO's IDM with the paper's Table 1 (also written into sumo_net/vtypes.add.xml)."""
+
+    accel: float = 3.79
+    """maximum acceleration a_max [m/s^2] (Table 1)"""
+    decel: float = 3.5
+    """comfortable deceleration b [m/s^2] (Table 1)"""
+    emergency_decel: float = 9.0
+    """SUMO emergencyDecel, the physical braking limit [m/s^2] (SUMO passenger default)"""
+    min_gap: float = 1.08
+    """minimum gap d_0 [m] (Table 1)"""
+    tau: float = 1.22
+    """desired time headway T [s] (Table 1)"""
+    v_desired: float = 39.48
+    """desired speed v_desire [m/s] (Table 1), the vType maxSpeed"""
+    delta: float = 4.0
+    """acceleration exponent (Eq. 23 uses 4)"""
+
+
+@dataclass(frozen=True)
+class AVConfig:
+    """Autonomous vehicle actuation: the first-order lag of Eq. (22) and the action bound of Eq. (7)."""
+
+    lag_tau: float = 0.4
+    """time constant tau of the lag a_cmd = a + tau * da/dt [s] (Eq. 22)"""
+    a_bound: float = 3.0
+    """bound of the commanded acceleration, a in [-a_bound, a_bound] [m/s^2] (Eq. 7)"""
+    lag_discretisation: Literal["euler", "exact"] = "euler"
+    """discrete form of Eq. (22): explicit Euler or the exact zero-order-hold solution; paper_readings R6"""
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Co-simulation settings."""
+
+    dt: float = 0.1
+    """simulation step = NGSIM frame interval [s]"""
+    initial_time_headway: float = 0.6
+    """initial bumper gap / speed of every follower [s] (Section 4.1)"""
+    initial_min_gap: float = 2.0
+    """floor of the initial bumper gap, for leaders that start (almost) at standstill [m]; paper_readings R4"""
+    collision_gap: float = 0.0
+    """a bumper gap at or below this is a collision [m]"""
+    head_prediction: Literal["constant_speed", "oracle"] = "constant_speed"
+    """how lookahead rollouts predict the platoon head: hold its current speed, or read the recording"""
+    road_margin: float = 20.0
+    """free road kept behind the last follower and ahead of the leader's final position [m]"""
+
+
+@dataclass(frozen=True)
+class CACCConfig:
+    """The CACC of Eqs. (3)-(5) (Milanes and Shladover 2014)."""
+
+    kp: float = 0.45
+    """gain on the spacing error e_k in the speed update v_k = v_{k-1} + kp e_k + kd de_k [1/s] (Eq. 4)"""
+    kd: float = 0.25
+    """gain on the spacing-error rate de_k/dt in the same update [-] (Eq. 4)"""
+    t_hw: float = 0.6
+    """desired time headway of the spacing policy [s] (Eq. 5)"""
+    standstill_gap: float = 2.0
+    """distance kept at standstill, added to L in Eq. (5) [m]; 0 is the literal Eq. (5), paper_readings R7"""
+    e_dot: Literal["analytic", "difference"] = "analytic"
+    """de/dt as v_front - v_ego - t_hw*a_ego, or as (e_k - e_{k-1})/dt; paper_readings R7"""
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Reward terms of Eqs. (8)-(15)."""
+
+    v_max: float = 39.48
+    """normaliser of the stability term, the maximum speed [m/s] (Eq. 8); paper_readings R9"""
+    x_max: float = 100.0
+    """normaliser of the efficiency term, the maximum distance [m] (Eq. 13); paper_readings R9"""
+    t_desire: float = 0.6
+    """optimal time headway T_desire [s] (Eq. 14)"""
+    ttc_threshold: float = 2.7
+    """TTC below which the safety term is negative [s] (Eq. 11)"""
+    ttc_floor: float = 0.01
+    """TTC used inside the log when TTC reaches 0 (contact), so log(TTC/2.7) stays finite [s]"""
+    comfort_scale: Literal["max_jerk", "literal"] = "max_jerk"
+    """Eq. (9): |J| * dT / (2 a_bound) (jerk over its maximum, in [-1, 0]) or |J| / (2 a_bound dT) as printed"""
+
+
+@dataclass(frozen=True)
+class Config:
+    """Everything a co-simulation run needs besides the event, the scenario and the controller."""
+
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    """vehicle geometry"""
+    idm: IDMConfig = field(default_factory=IDMConfig)
+    """human-driver IDM (Table 1)"""
+    av: AVConfig = field(default_factory=AVConfig)
+    """AV actuation (Eq. 22)"""
+    sim: SimConfig = field(default_factory=SimConfig)
+    """co-simulation settings"""
+    cacc: CACCConfig = field(default_factory=CACCConfig)
+    """CACC gains (Eqs. 3-5)"""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """reward (Eqs. 8-15)"""
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain nested dict (for YAML/JSON records)."""
+        return dataclasses.asdict(self)
+
+    def digest(self) -> str:
+        """Stable hash of the configuration (16 hex digits)."""
+        return config_hash(self)
+
+
+T = TypeVar("T")
+
+
+def config_hash(obj: Any) -> str:
+    """Stable sha256 (16 hex digits) of a dataclass or plain data, key order independent."""
+    data = dataclasses.asdict(obj) if dataclasses.is_dataclass(obj) else obj
+    return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _coerce(value: Any, tp: Any, key: str) -> Any:
+    """Check ``value`` against the annotation ``tp`` (with int->float widening); ConfigError naming ``key``."""
+    origin = get_origin(tp)
+    if origin is Literal:
+        allowed = get_args(tp)
+        if value not in allowed:
+            raise ConfigError(f"config key '{key}': {value!r} is not one of {list(allowed)}")
+        return value
+    if origin in (typing.Union, types.UnionType):
+        args = get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for a in args:
+            if a is type(None):
+                continue
+            try:
+                return _coerce(value, a, key)
+            except ConfigError as exc:
+                errors.append(str(exc))
+        raise ConfigError(errors[0] if errors else f"config key '{key}': invalid value {value!r}")
+    if origin in (tuple, list):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"config key '{key}': expected a list, got {type(value).__name__} {value!r}")
+        (inner, *rest) = get_args(tp) or (Any,)
+        return tuple(_coerce(v, inner, f"{key}[{i}]") for i, v in enumerate(value))
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"config key '{key}': expected a number, got {type(value).__name__} {value!r}")
+        v = float(value)
+        if v != v or v in (float("inf"), float("-inf")):
+            raise ConfigError(f"config key '{key}': must be finite, got {value!r}")
+        return v
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"config key '{key}': expected an integer, got {type(value).__name__} {value!r}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"config key '{key}': expected true/false, got {type(value).__name__} {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"config key '{key}': expected a string, got {type(value).__name__} {value!r}")
+        return value
+    if dataclasses.is_dataclass(tp):
+        return from_dict(tp, value, prefix=key)
+    return value
+
+
+def from_dict(cls: type[T], data: Any, prefix: str = "") -> T:
+    """Build dataclass ``cls`` from a (nested) mapping; unknown keys and wrong types raise ConfigError."""
+    where = prefix or cls.__name__
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"config section '{where}': expected a mapping, got {type(data).__name__}")
+    hints = get_type_hints(cls)
+    names = {f.name for f in fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(data) - names)
+    if unknown:
+        full = ", ".join(f"'{prefix + '.' if prefix else ''}{k}'" for k in unknown)
+        raise ConfigError(f"unknown config key {full} (allowed in '{where}': {sorted(names)})")
+    kwargs = {}
+    for name, value in data.items():
+        key = f"{prefix}.{name}" if prefix else name
+        kwargs[name] = _coerce(value, hints[name], key)
+    obj = cls(**kwargs)
+    _validate(obj, prefix)
+    return obj
+
+
+_POSITIVE = {
+    "length", "accel", "decel", "emergency_decel", "tau", "v_desired", "delta", "lag_tau", "a_bound", "dt",
+    "v_max", "x_max", "ttc_threshold", "ttc_floor", "t_hw",
+}
+_NON_NEGATIVE = {"standstill_gap", "min_gap", "initial_time_headway", "initial_min_gap", "road_margin", "kp", "kd", "t_desire"}
+
+
+def _validate(obj: Any, prefix: str) -> None:
+    """Range checks on well-known physical fields (positive / non-negative)."""
+    for f in fields(obj):
+        v = getattr(obj, f.name)
+        key = f"{prefix}.{f.name}" if prefix else f.name
+        if isinstance(v, float):
+            if f.name in _POSITIVE and not v > 0:
+                raise ConfigError(f"config key '{key}': must be > 0, got {v}")
+            if f.name in _NON_NEGATIVE and not v >= 0:
+                raise ConfigError(f"config key '{key}': must be >= 0, got {v}")
+
+
+def read_yaml(path: str | Path) -> dict[str, Any]:
+    """Read a YAML mapping with ``yaml.safe_load``; ConfigError naming the file on any problem."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"config file {p} does not exist")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"config file {p}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"config file {p}: unreadable ({exc})") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"config file {p}: expected a mapping at top level, got {type(data).__name__}")
+    return data
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """Parse ``a.b.c=value`` (value in YAML syntax) into (['a','b','c'], value)."""
+    if "=" not in text:
+        raise ConfigError(f"override {text!r}: expected KEY=VALUE, e.g. reward.x_max=80")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key:
+        raise ConfigError(f"override {text!r}: empty key")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        value = raw
+    return key.split("."), value
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Return a copy of ``data`` with dotted ``KEY=VALUE`` overrides applied."""
+    out = json.loads(json.dumps(data))
+    for text in overrides:
+        keys, value = parse_override(text)
+        node = out
+        for k in keys[:-1]:
+            nxt = node.setdefault(k, {})
+            if not isinstance(nxt, dict):
+                raise ConfigError(f"override {text!r}: '{k}' is not a section")
+            node = nxt
+        node[keys[-1]] = value
+    return out
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | None = None,
+                cls: type[T] = Config) -> T:  # type: ignore[assignment]
+    """Load ``cls`` from an optional YAML file plus dotted overrides (defaults where absent)."""
+    data = read_yaml(path) if path is not None else {}
+    data = apply_overrides(data, overrides or [])
+    return from_dict(cls, data)
+
+
+def dump_yaml(obj: Any) -> str:
+    """YAML text of a dataclass (for records next to results)."""
+    data = dataclasses.asdict(obj) if dataclasses.is_dataclass(obj) else obj
+    return yaml.safe_dump(data, sort_keys=False)

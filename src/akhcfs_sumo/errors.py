@@ -1,0 +1,33 @@
+"""Errors that are the user's to fix: the CLI prints their message on one line and exits with status 2."""
+
+from __future__ import annotations
+
+
+class UserError(Exception):
+    """Base class of every error caused by input (data, config, arguments, files); CLI exit status 2."""
+
+    exit_code: int = 2
+
+
+class DataError(UserError):
+    """A data file or catalogue is missing, malformed, in the wrong units or physically implausible."""
+
+
+class ConfigError(UserError):
+    """A configuration file or override has an unknown key, a wrong type or an invalid value."""
+
+
+class ScenarioError(UserError):
+    """A scenario string is not of the allowed form."""
+
+
+class RoadTooShortError(UserError):
+    """An event's travel distance does not fit on the SUMO road."""
+
+
+class CheckpointError(UserError):
+    """A checkpoint file is corrupt, truncated, of another format or of another network size."""
+
+
+class SumoError(UserError):
+    """SUMO could not be started (binary or library missing) or failed during a run."""

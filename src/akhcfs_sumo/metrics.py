@@ -1,0 +1,65 @@
+"""Per-run, per-follower metrics (the paper's Section 4.3 quantities) computed from a run's trace.
+
+For follower i (1 = right behind the head) over the steps it drove:
+
+* ``collision`` / ``collision_step``: whether this follower hit its predecessor, and at which step;
+* ``min_gap`` [m]: the smallest bumper gap to its predecessor;
+* ``mean_ttc`` [s]: mean of TTC (Eq. 12) over the steps with 0 <= TTC <= 2.7 s (the paper's Table 4
+  quantity; NaN when no step is in that range), ``n_ttc_steps`` the number of such steps;
+* ``mean_abs_jerk`` [m/s^3]: mean |Jerk_k| (Eq. 10) over the transitions, a_perform_{-1} = 0;
+* ``mean_speed`` [m/s];
+* ``mean_abs_thw_error`` [s]: mean |gap / v - 0.6| over steps with v > 1 m/s (time-headway tracking);
+* ``episode_reward``: sum over the transitions of Eq. (15), evaluated for every follower (humans too, so
+  positions compare across scenarios).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from akhcfs_sumo.config import Config
+from akhcfs_sumo.mdp import reward_terms, ttc
+from akhcfs_sumo.sim.run import RunResult
+
+METRIC_COLUMNS = ["follower", "kind", "collision", "collision_step", "min_gap", "mean_ttc", "n_ttc_steps",
+                  "mean_abs_jerk", "max_abs_jerk", "mean_speed", "mean_abs_thw_error", "episode_reward"]
+"""Per-follower metric columns, in table order."""
+
+
+def follower_metrics(result: RunResult, cfg: Config) -> list[dict[str, Any]]:
+    """One row per following vehicle of ``result`` (see the module docstring for the definitions)."""
+    tr = result.trace
+    n = tr.x.shape[1]
+    gaps = tr.gaps  # (T, n-1)
+    dv = tr.v[:, :-1] - tr.v[:, 1:]  # v_front - v_ego
+    dv0 = tr.v[:, :1] - tr.v[:, 1:]  # v_head - v_ego
+    jerk = np.diff(tr.a, axis=0) / tr.dt  # (T-1, n): Eq. (10), a[0] = 0 is a_perform_{-1}
+    terms = reward_terms(gaps[1:], dv[1:], tr.v[1:, 1:], dv0[1:], jerk[:, 1:], cfg.reward, cfg.av.a_bound, tr.dt)
+    t = np.asarray(ttc(gaps, dv))
+    rows = []
+    for j in range(n - 1):
+        i = j + 1
+        tj = t[:, j]
+        in_range = (tj >= 0.0) & (tj <= cfg.reward.ttc_threshold)
+        v = tr.v[:, i]
+        moving = v > 1.0
+        thw = gaps[moving, j] / v[moving]
+        hit = result.collision and result.collision_pair is not None and result.collision_pair[0].startswith(
+            f"f{i}_")
+        rows.append({
+            "follower": i,
+            "kind": "A" if tr.is_av[i] else "H",
+            "collision": bool(hit),
+            "collision_step": int(result.collision_step) if hit else -1,
+            "min_gap": float(gaps[:, j].min()),
+            "mean_ttc": float(tj[in_range].mean()) if in_range.any() else float("nan"),
+            "n_ttc_steps": int(in_range.sum()),
+            "mean_abs_jerk": float(np.abs(jerk[:, i]).mean()) if len(jerk) else 0.0,
+            "max_abs_jerk": float(np.abs(jerk[:, i]).max()) if len(jerk) else 0.0,
+            "mean_speed": float(v.mean()),
+            "mean_abs_thw_error": float(np.abs(thw - cfg.cacc.t_hw).mean()) if thw.size else float("nan"),
+            "episode_reward": float(terms["reward"][:, j].sum()),
+        })
+    return rows

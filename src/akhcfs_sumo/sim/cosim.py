@@ -1,0 +1,232 @@
+"""libsumo coupling: starts SUMO (headless or sumo-gui), inserts the platoon, replays the head, reads the state.
+
+One simulation per process (a second ``libsumo.start`` silently replaces the first): the first run of a process
+starts SUMO, later runs ``load`` it again with the same options. Vehicles are added at their exact initial
+positions and speeds with ``moveTo`` (SUMO's insertion checks would delay a follower at a 0.6 s headway).
+The head and the AVs run with speed mode 0, so ``setSpeed(v)`` makes the next speed exactly ``v`` and the
+position advance by ``v * dt``; humans are left to SUMO's IDM.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+from akhcfs_sumo.config import Config
+from akhcfs_sumo.errors import ConfigError, SumoError
+from akhcfs_sumo.paths import SUMO_NET_DIR
+from akhcfs_sumo.vehicles.platoon import PlatoonState
+
+ROUTE_ID = "platoon_route"
+LANE_ID = "road_0"
+TYPE_OF = {"head": "leader", "H": "human", "A": "av"}
+
+_ls: Any = None
+_started = False
+_gui_started = False
+
+
+def _libsumo() -> Any:
+    """Import libsumo lazily, with a clear error if it is missing."""
+    global _ls
+    if _ls is None:
+        try:
+            import libsumo
+        except ImportError as exc:
+            raise SumoError(f"libsumo is not importable ({exc}); run `make setup` (it installs eclipse-sumo "
+                            "and libsumo from PyPI)") from None
+        _ls = libsumo
+    return _ls
+
+
+def vehicle_ids(scenario: str) -> list[str]:
+    """SUMO ids: ``head`` then ``f1_A``, ``f2_H``, ... (position and kind readable in sumo-gui)."""
+    return ["head"] + [f"f{i}_{c}" for i, c in enumerate(scenario, start=1)]
+
+
+def net_files(net_dir: Path | None = None) -> dict[str, Path]:
+    """The network, route and vehicle-type files of ``sumo_net/``; SumoError if any is missing."""
+    d = Path(net_dir or SUMO_NET_DIR)
+    files = {"net": d / "road.net.xml", "routes": d / "routes.rou.xml", "vtypes": d / "vtypes.add.xml",
+             "gui": d / "gui-settings.xml"}
+    for name, p in files.items():
+        if not p.is_file():
+            raise SumoError(f"SUMO {name} file {p} is missing (set AKHCFS_SUMO_NET or restore sumo_net/)")
+    return files
+
+
+@lru_cache(maxsize=4)
+def road_length(net_path: str | None = None) -> float:
+    """Length of the single lane [m], read from the built network."""
+    p = Path(net_path) if net_path else net_files()["net"]
+    m = re.search(r'<lane id="' + LANE_ID + r'"[^>]*length="([0-9.]+)"', p.read_text())
+    if not m:
+        raise SumoError(f"{p}: no lane {LANE_ID!r}; is this the akhcfs road network?")
+    return float(m.group(1))
+
+
+def sumo_binary(gui: bool) -> str:
+    """Path of the ``sumo`` / ``sumo-gui`` binary from the eclipse-sumo wheel (or PATH); SumoError if absent."""
+    name = "sumo-gui" if gui else "sumo"
+    try:
+        import sumo  # the eclipse-sumo wheel
+
+        cand = Path(sumo.SUMO_HOME) / "bin" / name
+        if cand.is_file():
+            return str(cand)
+    except ImportError:
+        pass
+    found = shutil.which(name)
+    if not found:
+        raise SumoError(f"SUMO binary {name!r} not found (eclipse-sumo wheel missing and not on PATH); "
+                        "run `make setup`")
+    return found
+
+
+def sumo_args(gui: bool = False, cfg: Config | None = None, extra: list[str] | None = None) -> list[str]:
+    """Command line of the co-simulation's SUMO (the same options as ``sumo_net/platoon.sumocfg``)."""
+    cfg = cfg or Config()
+    f = net_files()
+    args = [
+        sumo_binary(gui) if gui else "sumo",
+        "-n", str(f["net"]), "-r", str(f["routes"]), "-a", str(f["vtypes"]),
+        "--step-length", repr(cfg.sim.dt),
+        "--collision.action", "warn", "--collision.mingap-factor", "0", "--collision.check-junctions", "false",
+        "--step-method.ballistic", "false", "--seed", "23423",
+        "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
+    ]
+    if gui:
+        args += ["--gui-settings-file", str(f["gui"]), "--start", "true", "--quit-on-end", "true"]
+    return args + list(extra or [])
+
+
+class SumoPlatoon:
+    """The platoon inside the process's one libsumo simulation.
+
+    ``reset`` (re)starts SUMO with the platoon at its initial state; ``step`` applies the head's and AVs' next
+    speeds, advances SUMO by one step and reads the platoon back into the state.
+    """
+
+    def __init__(self, cfg: Config, gui: bool = False, extra_args: list[str] | None = None) -> None:
+        self.cfg = cfg
+        self.gui = gui
+        self.extra_args = list(extra_args or [])
+        self.ids: list[str] = []
+        self._av_ids: list[tuple[int, str]] = []
+        self.ls = _libsumo()
+        if cfg.idm.delta != 4.0:
+            raise ConfigError("config key 'idm.delta': SUMO's IDM exponent is set in sumo_net/vtypes.add.xml "
+                              "(delta=4); change it there and in the config together")
+
+    def _start(self) -> None:
+        global _started, _gui_started
+        args = sumo_args(self.gui, self.cfg, self.extra_args)
+        ls = self.ls
+        try:
+            if _started and _gui_started == self.gui:
+                ls.load(args[1:])
+            else:
+                if _started:
+                    ls.close()
+                if self.gui and not os.environ.get("DISPLAY"):
+                    raise SumoError("sumo-gui needs a display: set DISPLAY or run under Xvfb (xvfb-run)")
+                ls.start(args)
+                _started, _gui_started = True, self.gui
+        except SumoError:
+            raise
+        except Exception as exc:
+            _started = False
+            raise SumoError(f"SUMO failed to start: {exc}") from None
+        self._apply_types()
+
+    def _apply_types(self) -> None:
+        """Write the config's vehicle parameters into SUMO's vTypes (so config overrides reach SUMO)."""
+        vt, c = self.ls.vehicletype, self.cfg
+        for t in ("leader", "human", "av"):
+            vt.setLength(t, c.vehicle.length)
+        vt.setAccel("human", c.idm.accel)
+        vt.setDecel("human", c.idm.decel)
+        vt.setEmergencyDecel("human", c.idm.emergency_decel)
+        vt.setMinGap("human", c.idm.min_gap)
+        vt.setTau("human", c.idm.tau)
+        vt.setMaxSpeed("human", c.idm.v_desired)
+
+    def reset(self, state: PlatoonState, scenario: str) -> None:
+        """Start SUMO and insert the platoon exactly at ``state`` (positions, speeds)."""
+        self._start()
+        ls = self.ls
+        self.ids = vehicle_ids(scenario)
+        kinds = ["head", *scenario]
+        try:
+            for vid, kind, x, v in zip(self.ids, kinds, state.x, state.v, strict=True):
+                ls.vehicle.add(vid, ROUTE_ID, typeID=TYPE_OF[kind], depart="now", departLane="0",
+                               departPos=repr(x), departSpeed=repr(v))
+                ls.vehicle.moveTo(vid, LANE_ID, x)
+                if kind != "H":
+                    ls.vehicle.setSpeedMode(vid, 0)
+        except Exception as exc:
+            raise SumoError(f"SUMO refused to insert the platoon: {exc}") from None
+        self._av_ids = [(i, vid) for i, (vid, kind) in enumerate(zip(self.ids, kinds, strict=True)) if kind == "A"]
+        self._pos = ls.vehicle.getLanePosition
+        self._spd = ls.vehicle.getSpeed
+        self._set = ls.vehicle.setSpeed
+        self._step = ls.simulationStep
+        self._ncol = ls.simulation.getCollidingVehiclesNumber
+        # the state SUMO holds now is the initial state
+        for i, vid in enumerate(self.ids):
+            state.x[i] = self._pos(vid)
+            state.v[i] = self._spd(vid)
+
+    def step(self, state: PlatoonState, head_v_next: float, v_next: list[float]) -> bool:
+        """Apply next speeds (head: ``head_v_next``; AVs: ``v_next[i]``), step SUMO, read the state back.
+
+        Non-AV entries of ``v_next`` are ignored (humans follow SUMO's IDM). The performed accelerations of
+        the head and the humans are set to ``(v_{k+1} - v_k) / dt``; the AVs' (the lag state) are left to the
+        caller. Returns True when SUMO reported a collision during the step.
+        """
+        ids, setspeed = self.ids, self._set
+        setspeed(ids[0], head_v_next)
+        for i, vid in self._av_ids:
+            setspeed(vid, v_next[i])
+        try:
+            self._step()
+        except Exception as exc:
+            raise SumoError(f"SUMO failed at step {state.k}: {exc}") from None
+        pos, spd = self._pos, self._spd
+        x, v, a, dt = state.x, state.v, state.a, state.dt
+        is_av = state.is_av
+        for i, vid in enumerate(ids):
+            vn = spd(vid)
+            if not is_av[i]:
+                a[i] = (vn - v[i]) / dt
+            v[i] = vn
+            x[i] = pos(vid)
+        state.k += 1
+        return self._ncol() > 0
+
+    def collisions(self) -> list[tuple[str, str]]:
+        """(collider, victim) pairs SUMO reported in the last step."""
+        return [(c.collider, c.victim) for c in self.ls.simulation.getCollisions()]
+
+    def screenshot(self, path: str | Path) -> None:
+        """Ask sumo-gui for a PNG of the main view (written at the end of the next step)."""
+        self.ls.gui.screenshot("View #0", str(path))
+
+    def track_head(self) -> None:
+        """In sumo-gui, follow the platoon head and zoom to the platoon."""
+        if self.gui:
+            self.ls.gui.trackVehicle("View #0", "head")
+            self.ls.gui.setZoom("View #0", 800)
+
+    def close(self) -> None:
+        """Close SUMO (the next reset starts it again)."""
+        global _started
+        if _started:
+            try:
+                self.ls.close()
+            finally:
+                _started = False

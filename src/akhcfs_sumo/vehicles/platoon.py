@@ -1,0 +1,123 @@
+"""The platoon: its state (plain lists, index 0 = platoon head) and a model that reproduces one SUMO step.
+
+``PlatoonState`` is what every controller observes. ``PlatoonModel.step`` advances a state by one step exactly
+as the co-simulation does in SUMO: humans by SUMO's IDM (:mod:`akhcfs_sumo.vehicles.idm`), AVs by the lag of
+Eq. (22) (:mod:`akhcfs_sumo.vehicles.lag`), the head by a given next speed, every position by Euler
+``x_{k+1} = x_k + dt * v_{k+1}``. The hybrids clone a state and roll it forward with this model for their
+lookahead; ``tests/test_exactness.py`` checks it against SUMO over whole events in every scenario.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from akhcfs_sumo.config import Config
+from akhcfs_sumo.vehicles.idm import idm_next_speed
+from akhcfs_sumo.vehicles.lag import lag_step
+
+
+@dataclass
+class PlatoonState:
+    """State of the platoon at step k (mutable; controllers must copy what they keep).
+
+    Attributes:
+        k: step index (0 at the start of the event).
+        x: front-bumper positions along the road [m], index 0 = head, i = i-th follower.
+        v: speeds [m/s].
+        a: performed accelerations over the last step [m/s^2] (for AVs: the lag state of Eq. 22).
+        is_av: whether each vehicle is autonomous (index 0 is the head, never an AV).
+        length: vehicle length L [m].
+        dt: step length [s].
+    """
+
+    k: int
+    x: list[float]
+    v: list[float]
+    a: list[float]
+    is_av: tuple[bool, ...]
+    length: float
+    dt: float
+
+    @property
+    def n_vehicles(self) -> int:
+        """Number of vehicles including the head."""
+        return len(self.x)
+
+    def gap(self, i: int) -> float:
+        """Bumper-to-bumper gap of vehicle i to its predecessor i-1 [m] (x_error of Eq. 6)."""
+        return self.x[i - 1] - self.length - self.x[i]
+
+    def copy(self) -> PlatoonState:
+        """An independent copy (for lookahead rollouts)."""
+        return PlatoonState(self.k, list(self.x), list(self.v), list(self.a), self.is_av, self.length, self.dt)
+
+    def as_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x, v, a) as float64 arrays."""
+        return np.array(self.x), np.array(self.v), np.array(self.a)
+
+
+def scenario_is_av(scenario: str) -> tuple[bool, ...]:
+    """Per-vehicle AV flags for a scenario string, head first (head is never an AV)."""
+    return (False, *(c == "A" for c in scenario))
+
+
+def initial_state(v0: float, x_head0: float, scenario: str, cfg: Config) -> PlatoonState:
+    """The paper's initial condition (Section 4.1): every follower at the head's speed, time headway 0.6 s.
+
+    The initial bumper gap is ``max(initial_time_headway * v0, initial_min_gap)`` (paper_readings R4).
+    """
+    is_av = scenario_is_av(scenario)
+    gap0 = initial_gap(v0, cfg)
+    x = [x_head0 - i * (gap0 + cfg.vehicle.length) for i in range(len(is_av))]
+    n = len(is_av)
+    return PlatoonState(0, x, [float(v0)] * n, [0.0] * n, is_av, cfg.vehicle.length, cfg.sim.dt)
+
+
+def initial_gap(v0: float, cfg: Config) -> float:
+    """Initial bumper gap of every follower [m]: time headway x speed, floored (paper_readings R4)."""
+    return max(cfg.sim.initial_time_headway * v0, cfg.sim.initial_min_gap)
+
+
+def platoon_extent(v0: float, n_followers: int, cfg: Config) -> float:
+    """Distance from the last follower's rear bumper to the head's front bumper at the start [m]."""
+    return (n_followers + 1) * cfg.vehicle.length + n_followers * initial_gap(v0, cfg)
+
+
+class PlatoonModel:
+    """Steps a :class:`PlatoonState` exactly as one SUMO step of the co-simulation."""
+
+    def __init__(self, cfg: Config) -> None:
+        self.cfg = cfg
+        self.dt = cfg.sim.dt
+
+    def step(self, s: PlatoonState, head_v_next: float, commands: Sequence[float | None]) -> PlatoonState:
+        """Advance ``s`` in place by one step and return it.
+
+        Args:
+            s: state at step k (modified in place).
+            head_v_next: the head's speed over the step [m/s].
+            commands: per vehicle, the AV's commanded acceleration [m/s^2] (ignored for non-AVs).
+        """
+        dt, L, idm = self.dt, s.length, self.cfg.idm
+        x, v, a = s.x, s.v, s.a
+        n = len(x)
+        v_next = [0.0] * n
+        a_next = [0.0] * n
+        v_next[0] = head_v_next
+        a_next[0] = (head_v_next - v[0]) / dt
+        for i in range(1, n):  # synchronous: every follower sees its leader's state at step k
+            if s.is_av[i]:
+                cmd = commands[i]
+                v_next[i], a_next[i] = lag_step(v[i], a[i], 0.0 if cmd is None else cmd, self.cfg.av, dt)
+            else:
+                v_next[i] = idm_next_speed(v[i], v[i - 1], x[i - 1] - L - x[i], idm, dt)
+                a_next[i] = (v_next[i] - v[i]) / dt
+        for i in range(n):
+            x[i] = x[i] + dt * v_next[i]
+        s.v = v_next
+        s.a = a_next
+        s.k += 1
+        return s

@@ -1,0 +1,158 @@
+"""The SUMO coupling: exact leader replay, SUMO-vs-model exactness, collisions, road fit, network rebuild."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import make_event
+
+from akhcfs_sumo.config import Config
+from akhcfs_sumo.controllers import make_controller
+from akhcfs_sumo.controllers.base import Controller
+from akhcfs_sumo.errors import RoadTooShortError
+from akhcfs_sumo.paths import SUMO_NET_DIR
+from akhcfs_sumo.scenarios import mixed_scenarios
+from akhcfs_sumo.sim.run import ModelBackend, head_start_position, run_event
+
+TOL = 1e-9
+
+
+def stop_and_go_event():
+    """Accelerations up to about 2.5 m/s^2, a stop of 4 s and a restart (collision-free for every scenario)."""
+    dt = 0.1
+    acc = np.concatenate([
+        np.full(60, 1.0), 0.8 * np.sin(np.arange(100) * dt / 1.5), np.full(60, -2.5), np.zeros(40),
+        np.full(50, 2.0), 0.5 * np.sin(np.arange(140) * dt), np.full(30, -1.0),
+    ])
+    v = np.clip(8.0 + np.concatenate([[0.0], np.cumsum(acc[:-1] * dt)]), 0.0, None)
+    return make_event(v, "syn:stopgo")
+
+
+def compare(event, scenario, cfg, controller="cacc"):
+    """Run SUMO, then the model fed with SUMO's head trajectory; return (max |dx|, max |dv|, sumo result)."""
+    res = run_event(event, scenario, make_controller(controller, cfg), cfg)
+    tr = res.trace
+    mod = run_event(event, scenario, make_controller(controller, cfg), cfg,
+                    backend=ModelBackend(cfg, tr.x[:, 0], tr.v[:, 0]), max_steps=res.steps)
+    assert mod.steps == res.steps
+    return np.abs(mod.trace.x - tr.x).max(), np.abs(mod.trace.v - tr.v).max(), res
+
+
+def test_leader_replay_is_exact(sine_event, cfg):
+    ev = stop_and_go_event()
+    for e in (sine_event, ev):
+        res = run_event(e, "HAAA", make_controller("cacc", cfg), cfg)
+        x0 = head_start_position(e, 4, cfg)
+        rec = e.x[: res.steps + 1] - e.x[0] + x0
+        assert np.abs(res.trace.x[:, 0] - rec).max() <= 1e-6
+
+
+@pytest.mark.parametrize("scenario", mixed_scenarios(4) + mixed_scenarios(3))
+def test_sumo_and_model_agree_on_synthetic_stop_and_go(scenario, cfg):
+    dx, dv, res = compare(stop_and_go_event(), scenario, cfg)
+    assert res.steps > 400
+    assert dx <= TOL and dv <= TOL, (dx, dv)
+
+
+def test_sumo_and_model_agree_on_catalogue_events(catalogue, cfg):
+    """The acceptance check: 20 test events x 15 scenarios, max |dv|, |dx| <= 1e-9 at every step."""
+    events = list(catalogue.subset("test"))[:20]
+    assert len(events) == 20
+    worst = 0.0
+    for ev in events:
+        for sc in mixed_scenarios(4):
+            dx, dv, res = compare(ev, sc, cfg)
+            worst = max(worst, dx, dv)
+            assert dx <= TOL and dv <= TOL, (ev.event_id, sc, dx, dv)
+    print(f"worst |dx|,|dv| over 20 events x 15 scenarios: {worst:.3e}")
+
+
+def test_catalogue_leader_replay_every_test_event(catalogue, cfg):
+    ctl = make_controller("cacc", cfg)
+    worst = 0.0
+    for ev in catalogue.subset("test"):
+        res = run_event(ev, "HAAA", ctl, cfg)
+        x0 = head_start_position(ev, 4, cfg)
+        err = np.abs(res.trace.x[:, 0] - (ev.x[: res.steps + 1] - ev.x[0] + x0)).max()
+        worst = max(worst, err)
+    assert worst <= 1e-6
+
+
+class FullThrottle(Controller):
+    """Always commands +a_bound: drives into its leader."""
+
+    name = "full_throttle"
+
+    def act(self, state, ego):
+        return 3.0
+
+
+class NaNController(Controller):
+    name = "nan"
+
+    def act(self, state, ego):
+        return float("nan")
+
+
+def test_collision_ends_the_run_with_step_and_pair(cfg):
+    t = np.arange(0.0, 30.0, 0.1)
+    ev = make_event(np.full_like(t, 10.0), "syn:const")
+    res = run_event(ev, "HAHH", FullThrottle(), cfg)
+    assert res.collision and res.collision_pair == ("f2_A", "f1_H")
+    assert res.steps == res.collision_step < res.n_steps_event
+    gaps = res.trace.gaps
+    assert gaps[-1, 1] <= 0.0 and (gaps[:-1, 1] > 0.0).all()
+    # SUMO reports the same overlap when the gap check is switched off
+    from akhcfs_sumo.config import load_config
+
+    cfg2 = load_config(None, ["sim.collision_gap=-100"])
+    res2 = run_event(ev, "HAHH", FullThrottle(), cfg2)
+    assert res2.collision and res2.collision_source == "sumo" and res2.collision_step == res.collision_step
+    assert res2.collision_pair == ("f2_A", "f1_H")
+
+
+def test_nan_command_falls_back_to_braking_and_is_counted(cfg, sine_event):
+    res = run_event(sine_event, "HAAA", NaNController(), cfg, max_steps=30)
+    assert res.n_nonfinite_commands == 30 * 3
+    assert np.all(np.diff(res.trace.v[:, 1:][:, 1:], axis=0) <= 1e-12)  # AVs only brake
+
+
+def test_road_too_short_is_refused(cfg):
+    ev = make_event(np.full(2000, 30.0), "syn:long")  # 200 s at 30 m/s = 6 km
+    with pytest.raises(RoadTooShortError, match="syn:long.*needs .* m of road"):
+        run_event(ev, "HAAA", make_controller("cacc", cfg), cfg)
+
+
+def test_initial_conditions(cfg, sine_event):
+    res = run_event(sine_event, "AHAH", make_controller("cacc", cfg), cfg, max_steps=1)
+    v0 = sine_event.v[0]
+    np.testing.assert_allclose(res.trace.v[0], v0)
+    np.testing.assert_allclose(res.trace.gaps[0], 0.6 * v0)
+
+
+def _strip_header(text: str) -> str:
+    return re.sub(r"<!-- generated on .*?-->", "", text, count=1, flags=re.S)
+
+
+def test_netconvert_rebuilds_the_committed_network(tmp_path: Path):
+    for f in ("road.nod.xml", "road.edg.xml", "netconvert.netccfg"):
+        shutil.copy(SUMO_NET_DIR / f, tmp_path / f)
+    from akhcfs_sumo.sim.cosim import sumo_binary
+
+    netconvert = str(Path(sumo_binary(False)).with_name("netconvert"))
+    subprocess.run([netconvert, "-c", "netconvert.netccfg"], cwd=tmp_path, check=True, capture_output=True)
+    assert _strip_header((tmp_path / "road.net.xml").read_text()) == _strip_header(
+        (SUMO_NET_DIR / "road.net.xml").read_text())
+
+
+def test_road_is_long_enough_for_every_shipped_event(catalogue, cfg):
+    from akhcfs_sumo.sim.cosim import road_length
+    from akhcfs_sumo.sim.run import check_fits
+
+    for ev in catalogue:
+        check_fits(ev, 4, cfg, road_length())
