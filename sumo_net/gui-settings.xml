@@ -7,7 +7,7 @@
         <background backgroundColor="30,30,30" showGrid="0" gridXSize="100.00" gridYSize="100.00"/>
         <edges laneEdgeMode="0" scaleMode="0" laneShowBorders="1" showLinkDecals="0" showRails="1" hideConnectors="0"/>
         <vehicles vehicleMode="0" vehicleQuality="2" showBlinker="1" vehicleSize.minSize="1" vehicleSize.exaggeration="1" vehicleSize.constantSize="0"
-                  vehicleName_show="1" vehicleName_size="40.00" vehicleName_color="255,255,0" vehicleName_constantSize="0"/>
+                  vehicleName_show="1" vehicleName_size="9.00" vehicleName_color="255,255,0" vehicleName_constantSize="0"/>
     </scheme>
     <delay value="50"/>
 </viewsettings>

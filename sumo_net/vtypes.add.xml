@@ -14,4 +14,8 @@
     <vType id="av" vClass="passenger" length="5.0" minGap="1.08" width="1.8" maxSpeed="50.0"
            accel="3.0" decel="3.0" emergencyDecel="9.0" sigma="0" speedFactor="1" speedDev="0"
            carFollowModel="IDM" color="230,30,30" guiShape="passenger/hatchback"/>
+    <!-- Benchmark floor only: an AV left to SUMO's own CACC model (no Python decision per step). -->
+    <vType id="av_sumo" vClass="passenger" length="5.0" minGap="1.08" width="1.8" maxSpeed="50.0"
+           accel="3.0" decel="3.0" emergencyDecel="9.0" sigma="0" speedFactor="1" speedDev="0" tau="0.6"
+           carFollowModel="CACC" color="255,140,0" guiShape="passenger/hatchback"/>
 </additional>

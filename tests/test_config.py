@@ -38,7 +38,7 @@ def test_vtypes_xml_matches_config():
 def test_unknown_key_is_named(tmp_path: Path):
     p = tmp_path / "c.yaml"
     p.write_text("reward:\n  x_maxx: 3\n")
-    with pytest.raises(ConfigError, match="'reward.x_maxx'"):
+    with pytest.raises(ConfigError, match=r"'reward\.x_maxx'"):
         load_config(p)
     p.write_text("rewards: {}\n")
     with pytest.raises(ConfigError, match="'rewards'"):
@@ -69,7 +69,7 @@ def test_overrides_and_frozen():
         c.reward.x_max = 1.0  # type: ignore[misc]
     with pytest.raises(ConfigError, match="KEY=VALUE"):
         load_config(None, ["reward.x_max"])
-    with pytest.raises(ConfigError, match="'reward.nope'"):
+    with pytest.raises(ConfigError, match=r"'reward\.nope'"):
         load_config(None, ["reward.nope=1"])
 
 

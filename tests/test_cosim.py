@@ -9,15 +9,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import make_event
 
-from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers import make_controller
 from akhcfs_sumo.controllers.base import Controller
 from akhcfs_sumo.errors import RoadTooShortError
 from akhcfs_sumo.paths import SUMO_NET_DIR
 from akhcfs_sumo.scenarios import mixed_scenarios
 from akhcfs_sumo.sim.run import ModelBackend, head_start_position, run_event
+from conftest import make_event
 
 TOL = 1e-9
 
@@ -66,7 +65,7 @@ def test_sumo_and_model_agree_on_catalogue_events(catalogue, cfg):
     worst = 0.0
     for ev in events:
         for sc in mixed_scenarios(4):
-            dx, dv, res = compare(ev, sc, cfg)
+            dx, dv, _ = compare(ev, sc, cfg)
             worst = max(worst, dx, dv)
             assert dx <= TOL and dv <= TOL, (ev.event_id, sc, dx, dv)
     print(f"worst |dx|,|dv| over 20 events x 15 scenarios: {worst:.3e}")
@@ -124,7 +123,7 @@ def test_nan_command_falls_back_to_braking_and_is_counted(cfg, sine_event):
 
 def test_road_too_short_is_refused(cfg):
     ev = make_event(np.full(2000, 30.0), "syn:long")  # 200 s at 30 m/s = 6 km
-    with pytest.raises(RoadTooShortError, match="syn:long.*needs .* m of road"):
+    with pytest.raises(RoadTooShortError, match=r"syn:long.*needs .* m of road"):
         run_event(ev, "HAAA", make_controller("cacc", cfg), cfg)
 
 

@@ -20,7 +20,7 @@ def test_all_expands_and_first_letter_is_first_follower():
 
 @pytest.mark.parametrize("bad", ["HXAA", "HHHH", "HHH", "HA", "AAAAA", "", "all5", "H A A"])
 def test_invalid_scenarios_name_the_allowed_form(bad):
-    with pytest.raises(ScenarioError, match="H \\(human\\) and A|no autonomous|no scenario"):
+    with pytest.raises(ScenarioError, match=r"H \(human\) and A|no autonomous|no scenario"):
         expand_scenarios(bad)
 
 

@@ -32,7 +32,7 @@ def test_idm_stops_at_min_gap_behind_a_standing_obstacle():
         x += dt * v
     gap = obstacle_rear - x
     assert v == pytest.approx(0.0, abs=1e-6)
-    assert 0.0 < gap and gap == pytest.approx(p.min_gap, abs=0.1)
+    assert gap > 0.0 and gap == pytest.approx(p.min_gap, abs=0.1)
 
 
 def test_idm_steady_state_gap_matches_equilibrium():

@@ -62,8 +62,13 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 def cmd_experiment(args: argparse.Namespace) -> int:
     """Run a controller on every event of a split in the given scenarios."""
     from akhcfs_sumo.controllers import available
-    from akhcfs_sumo.experiment import ExperimentSpec, run_experiment, select_events, summary_table
-    from akhcfs_sumo.experiment import format_table
+    from akhcfs_sumo.experiment import (
+        ExperimentSpec,
+        format_table,
+        run_experiment,
+        select_events,
+        summary_table,
+    )
     from akhcfs_sumo.scenarios import expand_scenarios
 
     scenarios = expand_scenarios(args.scenario, n_followers=args.followers)
@@ -110,8 +115,7 @@ def cmd_gui(args: argparse.Namespace) -> int:
 
     def on_step(state: Any) -> None:
         seen["n"] += 1
-        if seen["n"] == 1:
-            backend.track_head()
+        backend.center_view(state)
         if shot is not None and seen["n"] == max(1, args.steps - 1):
             backend.screenshot(shot)
 

@@ -173,7 +173,7 @@ def _coerce(value: Any, tp: Any, key: str) -> Any:
     if origin in (tuple, list):
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"config key '{key}': expected a list, got {type(value).__name__} {value!r}")
-        (inner, *rest) = get_args(tp) or (Any,)
+        inner = (get_args(tp) or (Any,))[0]
         return tuple(_coerce(v, inner, f"{key}[{i}]") for i, v in enumerate(value))
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -225,7 +225,9 @@ _POSITIVE = {
     "length", "accel", "decel", "emergency_decel", "tau", "v_desired", "delta", "lag_tau", "a_bound", "dt",
     "v_max", "x_max", "ttc_threshold", "ttc_floor", "t_hw",
 }
-_NON_NEGATIVE = {"standstill_gap", "min_gap", "initial_time_headway", "initial_min_gap", "road_margin", "kp", "kd", "t_desire"}
+_NON_NEGATIVE = {
+    "standstill_gap", "min_gap", "initial_time_headway", "initial_min_gap", "road_margin", "kp", "kd", "t_desire",
+}
 
 
 def _validate(obj: Any, prefix: str) -> None:

@@ -30,6 +30,7 @@ def cacc_acceleration(gap: float, v_front: float, v_ego: float, a_ego: float, e_
 
     Returns:
         (a_CACC [m/s^2], e_k [m]).
+
     """
     e = gap - p.standstill_gap - p.t_hw * v_ego  # Eq. (5)
     if p.e_dot == "analytic" or e_prev is None:

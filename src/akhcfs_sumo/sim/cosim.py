@@ -92,7 +92,7 @@ def sumo_args(gui: bool = False, cfg: Config | None = None, extra: list[str] | N
     cfg = cfg or Config()
     f = net_files()
     args = [
-        sumo_binary(gui) if gui else "sumo",
+        "sumo-gui" if gui and sumo_binary(gui) else "sumo",
         "-n", str(f["net"]), "-r", str(f["routes"]), "-a", str(f["vtypes"]),
         "--step-length", repr(cfg.sim.dt),
         "--collision.action", "warn", "--collision.mingap-factor", "0", "--collision.check-junctions", "false",
@@ -100,7 +100,8 @@ def sumo_args(gui: bool = False, cfg: Config | None = None, extra: list[str] | N
         "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
     ]
     if gui:
-        args += ["--gui-settings-file", str(f["gui"]), "--start", "true", "--quit-on-end", "true"]
+        args += ["--gui-settings-file", str(f["gui"]), "--start", "true", "--quit-on-end", "true",
+                 "--window-size", "1200,500"]
     return args + list(extra or [])
 
 
@@ -155,18 +156,24 @@ class SumoPlatoon:
         vt.setTau("human", c.idm.tau)
         vt.setMaxSpeed("human", c.idm.v_desired)
 
-    def reset(self, state: PlatoonState, scenario: str) -> None:
-        """Start SUMO and insert the platoon exactly at ``state`` (positions, speeds)."""
+    def reset(self, state: PlatoonState, scenario: str, sumo_models: bool = False) -> None:
+        """Start SUMO and insert the platoon exactly at ``state`` (positions, speeds).
+
+        With ``sumo_models`` the AVs get SUMO's own CACC model instead of Python control (benchmark floor).
+        """
         self._start()
         ls = self.ls
         self.ids = vehicle_ids(scenario)
         kinds = ["head", *scenario]
+        types = dict(TYPE_OF, A="av_sumo") if sumo_models else TYPE_OF
         try:
+            if ROUTE_ID not in ls.route.getIDList():  # sumo-gui may not have read the route file yet
+                ls.route.add(ROUTE_ID, ["road"])
             for vid, kind, x, v in zip(self.ids, kinds, state.x, state.v, strict=True):
-                ls.vehicle.add(vid, ROUTE_ID, typeID=TYPE_OF[kind], depart="now", departLane="0",
+                ls.vehicle.add(vid, ROUTE_ID, typeID=types[kind], depart="now", departLane="0",
                                departPos=repr(x), departSpeed=repr(v))
                 ls.vehicle.moveTo(vid, LANE_ID, x)
-                if kind != "H":
+                if kind == "head" or (kind == "A" and not sumo_models):
                     ls.vehicle.setSpeedMode(vid, 0)
         except Exception as exc:
             raise SumoError(f"SUMO refused to insert the platoon: {exc}") from None
@@ -208,6 +215,14 @@ class SumoPlatoon:
         state.k += 1
         return self._ncol() > 0
 
+    def run_floor(self, head_v_next: list[float]) -> int:
+        """Benchmark floor: only replay the head and step SUMO (every follower on SUMO's models); returns steps."""
+        setspeed, step, head = self._set, self._step, self.ids[0]
+        for v in head_v_next:
+            setspeed(head, v)
+            step()
+        return len(head_v_next)
+
     def collisions(self) -> list[tuple[str, str]]:
         """(collider, victim) pairs SUMO reported in the last step."""
         return [(c.collider, c.victim) for c in self.ls.simulation.getCollisions()]
@@ -216,11 +231,14 @@ class SumoPlatoon:
         """Ask sumo-gui for a PNG of the main view (written at the end of the next step)."""
         self.ls.gui.screenshot("View #0", str(path))
 
-    def track_head(self) -> None:
-        """In sumo-gui, follow the platoon head and zoom to the platoon."""
+    def center_view(self, state: PlatoonState, zoom: float = 2500.0) -> None:
+        """In sumo-gui, centre the view on the middle of the platoon (call every step to follow it)."""
         if self.gui:
-            self.ls.gui.trackVehicle("View #0", "head")
-            self.ls.gui.setZoom("View #0", 800)
+            gui = self.ls.gui
+            mid = 0.5 * (state.x[0] + state.x[-1]) - 0.5 * state.length
+            _, y = self.ls.vehicle.getPosition(self.ids[0])
+            gui.setOffset("View #0", mid, y)
+            gui.setZoom("View #0", zoom)
 
     def close(self) -> None:
         """Close SUMO (the next reset starts it again)."""

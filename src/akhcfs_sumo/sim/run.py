@@ -37,6 +37,7 @@ class Trace:
         dt: step length [s].
         is_av: AV flags.
         length: vehicle length [m].
+
     """
 
     x: np.ndarray
@@ -154,6 +155,7 @@ def run_event(event: Event, scenario: str, controller: Controller, cfg: Config, 
 
     Returns:
         the run's :class:`RunResult` with its trace.
+
     """
     from akhcfs_sumo.sim.cosim import SumoPlatoon, road_length, vehicle_ids
 

@@ -39,6 +39,7 @@ def idm_next_speed(v: float, v_lead: float, gap: float, p: IDMConfig, dt: float)
 
     Returns:
         the follower speed at step k+1 [m/s]; its position advances by ``dt * v_next`` (Euler).
+
     """
     v_follow = _idm_speed(v, v_lead, gap, p, dt, True)  # followSpeed
     v_free = _idm_speed(v, p.v_desired, FREE_GAP, p, dt, False)  # freeSpeed (no leader, no s0)

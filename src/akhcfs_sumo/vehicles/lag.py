@@ -37,6 +37,7 @@ def lag_step(v: float, a: float, a_cmd: float, p: AVConfig, dt: float) -> tuple[
 
     Returns:
         (v_{k+1}, a_{k+1}): next speed [m/s] and performed acceleration [m/s^2].
+
     """
     u = clip_command(a_cmd, p.a_bound)
     if p.lag_discretisation == "euler":

@@ -31,6 +31,7 @@ class PlatoonState:
         is_av: whether each vehicle is autonomous (index 0 is the head, never an AV).
         length: vehicle length L [m].
         dt: step length [s].
+
     """
 
     k: int
@@ -100,6 +101,7 @@ class PlatoonModel:
             s: state at step k (modified in place).
             head_v_next: the head's speed over the step [m/s].
             commands: per vehicle, the AV's commanded acceleration [m/s^2] (ignored for non-AVs).
+
         """
         dt, L, idm = self.dt, s.length, self.cfg.idm
         x, v, a = s.x, s.v, s.a

@@ -1,0 +1,130 @@
+"""The command line: help on every subcommand, the main job, and bad input -> one line, exit 2, nothing written."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from akhcfs_sumo.cli import build_parser, main
+
+FT = 0.3048
+NGSIM_COLS = ["Vehicle_ID", "Frame_ID", "Total_Frames", "Global_Time", "Local_X", "Local_Y", "Global_X", "Global_Y",
+              "v_Length", "v_Width", "v_Class", "v_Vel", "v_Acc", "Lane_ID", "Preceding", "Following",
+              "Space_Headway", "Time_Headway"]
+
+
+def ngsim_frame(seconds: float = 30.0, speed_ms: float = 10.0, unit: float = 1.0 / FT) -> pd.DataFrame:
+    """A leader (id 1) and its follower (id 2) in lane 2, in NGSIM units (feet) unless ``unit`` says otherwise."""
+    n = round(seconds * 10)
+    frames = np.arange(100, 100 + n)
+    t = np.arange(n) * 0.1
+    v_l = speed_ms + 1.5 * np.sin(t / 3.0)
+    y_l = 60.0 + np.concatenate([[0.0], np.cumsum(v_l[:-1] * 0.1)])
+    v_f = np.full(n, speed_ms)
+    y_f = y_l - 20.0
+    rows = []
+    for vid, y, v, prec, fol in ((1, y_l, v_l, 0, 2), (2, y_f, v_f, 1, 0)):
+        for k in range(n):
+            rows.append([vid, frames[k], n, 1113433200000 + 100 * frames[k], 6.0 * unit, y[k] * unit, 0.0, 0.0,
+                         4.6 * unit, 1.8 * unit, 2, v[k] * unit, 0.0, 2, prec, fol,
+                         (20.0 * unit if prec else 0.0), 2.0 if prec else 0.0])
+    return pd.DataFrame(rows, columns=NGSIM_COLS)
+
+
+def write(df: pd.DataFrame, path: Path) -> Path:
+    df.to_csv(path, index=False)
+    return path
+
+
+def run_cli(argv, capsys):
+    code = main(argv)
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err
+
+
+def test_every_subcommand_has_help(capsys):
+    parser = build_parser()
+    for cmd in (["experiment"], ["gui"], ["data"], ["data", "build"], ["data", "info"], ["scenarios"], ["bench"]):
+        with pytest.raises(SystemExit) as e:
+            parser.parse_args([*cmd, "--help"])
+        assert e.value.code == 0
+        assert "usage: akhcfs" in capsys.readouterr().out
+
+
+def test_experiment_on_shipped_data_writes_table_and_provenance(tmp_path, capsys):
+    out = tmp_path / "res"
+    code, stdout, _ = run_cli(["experiment", "--scenario", "HAAA", "--controller", "cacc", "--events", "3",
+                               "--out", str(out), "--no-progress"], capsys)
+    assert code == 0
+    df = pd.read_csv(out / "results.csv")
+    assert len(df) == 3 * 4 and set(df["follower"]) == {1, 2, 3, 4}
+    assert list(df["kind"].iloc[:4]) == ["H", "A", "A", "A"]
+    rec = json.loads((out / "run.json").read_text())
+    assert rec["seed"] == 0 and rec["data_version"] and rec["code_version"] and rec["config"]["cacc"]["kp"] == 0.45
+    assert "collisions" in stdout and (out / "summary.md").is_file()
+    # a rerun resumes: nothing is simulated again and the table is identical
+    code, _, _ = run_cli(["experiment", "--scenario", "HAAA", "--events", "3", "--out", str(out), "--no-progress"],
+                         capsys)
+    assert code == 0
+    assert json.loads((out / "run.json").read_text())["n_resumed"] == 3
+    pd.testing.assert_frame_equal(pd.read_csv(out / "results.csv"), df)
+
+
+def test_same_seed_same_results(tmp_path, capsys):
+    tables = []
+    for name in ("a", "b"):
+        out = tmp_path / name
+        assert run_cli(["experiment", "--scenario", "AHAA", "--events", "2", "--out", str(out), "--no-progress"],
+                       capsys)[0] == 0
+        tables.append(pd.read_csv(out / "results.csv").drop(columns=["wall_s"]))
+    pd.testing.assert_frame_equal(*tables)
+
+
+def _bad_inputs(tmp_path: Path) -> dict[str, tuple[list[str], str]]:
+    good = ngsim_frame()
+    cases: dict[str, tuple[list[str], str]] = {}
+    cases["missing column"] = (["--data", str(write(good.drop(columns=["v_Vel"]), tmp_path / "nocol.csv"))],
+                               "v_vel")
+    nan = good.copy()
+    nan.loc[5:20, "v_Vel"] = np.nan
+    cases["NaN speeds"] = (["--data", str(write(nan, tmp_path / "nan.csv"))], "nan")
+    nonmono = good.copy()
+    nonmono.loc[10, "Frame_ID"] = nonmono.loc[3, "Frame_ID"]
+    cases["non-monotone frames"] = (["--data", str(write(nonmono, tmp_path / "nonmono.csv"))], "frame")
+    metres = ngsim_frame(unit=1.0)
+    cases["metres as feet"] = (["--data", str(write(metres, tmp_path / "metres.csv"))], "feet|metre")
+    yml = tmp_path / "bad.yaml"
+    yml.write_text("reward:\n  x_maxx: 1\n")
+    cases["unknown yaml key"] = (["--config", str(yml)], "reward.x_maxx")
+    yml2 = tmp_path / "bad2.yaml"
+    yml2.write_text("sim:\n  dt: fast\n")
+    cases["wrong type"] = (["--config", str(yml2)], "sim.dt")
+    cases["override unknown key"] = (["--set", "cacc.kq=1"], "cacc.kq")
+    cases["scenario HXAA"] = (["--scenario", "HXAA"], "HXAA")
+    cases["scenario HHHH"] = (["--scenario", "HHHH"], "HHHH")
+    cases["unknown controller"] = (["--controller", "pid"], "pid")
+    cases["missing data path"] = (["--data", str(tmp_path / "nope.csv")], "nope.csv")
+    cases["unknown event id"] = (["--event-id", "no:such:event"], "no:such:event")
+    long = pd.DataFrame({"event_id": "long:1", "t": np.arange(2000) * 0.1, "x": np.arange(2000) * 3.0,
+                         "v": np.full(2000, 30.0)})
+    cases["road too short"] = (["--data", str(write(long, tmp_path / "long.csv")), "--split", "all"], "road")
+    return cases
+
+
+def test_bad_inputs_one_line_exit_2_nothing_written(tmp_path, capsys):
+    cases = _bad_inputs(tmp_path)
+    assert len(cases) >= 13
+    for name, (args, pattern) in cases.items():
+        out = tmp_path / f"out_{name.replace(' ', '_')}"
+        code, _, err = run_cli(["experiment", "--out", str(out), "--no-progress", *args], capsys)
+        assert code == 2, (name, err)
+        lines = [ln for ln in err.strip().splitlines() if ln]
+        assert len(lines) == 1 and lines[0].startswith("akhcfs: error:"), (name, err)
+        import re
+
+        assert re.search(pattern, lines[0], re.I), (name, lines[0])
+        assert not out.exists() or not any(out.rglob("*")), (name, list(out.rglob("*")))

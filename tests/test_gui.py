@@ -1,0 +1,37 @@
+"""`make gui` path: libsumo drives sumo-gui under Xvfb for a few steps and writes a screenshot PNG."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+
+@pytest.mark.gui
+def test_gui_run_writes_screenshot(tmp_path: Path):
+    xvfb = shutil.which("xvfb-run")
+    if xvfb is None and not os.environ.get("DISPLAY"):
+        if os.environ.get("CI"):
+            pytest.fail("CI must provide xvfb-run (apt-get install xvfb, done by .ci/run)")
+        pytest.skip("no X display and no xvfb-run on this machine (CI installs xvfb)")
+    shot = tmp_path / "shot.png"
+    cmd = [sys.executable, "-m", "akhcfs_sumo.cli", "gui", "--scenario", "HAAA", "--steps", "30", "--delay", "0",
+           "--screenshot", str(shot)]
+    if xvfb is not None:
+        cmd = [xvfb, "-a", "-s", "-screen 0 1280x800x24", *cmd]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "30 steps" in proc.stdout
+    data = shot.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 1000
+    # the view shows the platoon: the AV colour (230,30,30) and the leader colour (0,90,255) are on the picture
+    import matplotlib.image as mpimg
+
+    img = (mpimg.imread(shot)[..., :3] * 255).round().astype(int)
+    red = ((abs(img[..., 0] - 230) < 25) & (img[..., 1] < 70) & (img[..., 2] < 70)).sum()
+    blue = ((img[..., 0] < 40) & (abs(img[..., 1] - 90) < 30) & (img[..., 2] > 200)).sum()
+    assert red > 50 and blue > 20, (red, blue)
