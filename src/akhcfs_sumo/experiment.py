@@ -108,7 +108,7 @@ def run_experiment(spec: ExperimentSpec, cfg: Config, controller_options: dict[s
     rows: list[dict[str, Any]] = []
     n_resumed = 0
     bar = tqdm(total=len(tasks), desc=f"{spec.controller} {','.join(spec.scenarios)}", unit="run",
-               disable=not progress, dynamic_ncols=True)
+               disable=not progress, dynamic_ncols=True, mininterval=0.5)
     try:
         for sc, ev in tasks:
             key = run_key(spec.controller, sc, ev.event_id, spec.seed, chash)

@@ -100,3 +100,14 @@ def step_reward(state_next: PlatoonState, ego: int, a_prev: float, p: RewardConf
     xe, ve, vego, _, ve0 = observation(state_next, ego)
     jerk = (state_next.a[ego] - a_prev) / state_next.dt  # Eq. (10)
     return reward_scalar(xe, ve, vego, ve0, jerk, p, a_bound, state_next.dt)
+
+
+OBS_SCALE = (20.0, 5.0, 20.0, 80.0, 5.0)
+"""Scales dividing the Eq. (6) state before it enters a neural network [m, m/s, m/s, m, m/s] (roughly the
+spread of each component on NGSIM car following), so a tanh actor sees inputs of order 1."""
+
+
+def normalised_observation(state: PlatoonState, ego: int) -> tuple[float, float, float, float, float]:
+    """Eq. (6) divided component-wise by :data:`OBS_SCALE` (what the TD3 networks see)."""
+    o = observation(state, ego)
+    return (o[0] / OBS_SCALE[0], o[1] / OBS_SCALE[1], o[2] / OBS_SCALE[2], o[3] / OBS_SCALE[3], o[4] / OBS_SCALE[4])

@@ -28,6 +28,9 @@ class Controller(ABC):
     def act(self, state: PlatoonState, ego: int) -> float:
         """Commanded acceleration of vehicle ``ego`` at step ``state.k`` [m/s^2] (clipped to +-a_bound later)."""
 
+    def bind_event(self, head_v_next: list[float]) -> None:  # noqa: B027 (optional hook)
+        """Told the recorded head speeds of the run (used only by lookahead with ``head_prediction: oracle``)."""
+
     def observe(self, state: PlatoonState, ego: int, applied: float) -> None:  # noqa: B027 (optional hook)
         """Told, after the step, which command was actually applied to ``ego`` (e.g. after a safety fallback)."""
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -137,6 +138,77 @@ class ModelBackend:
         """Nothing to close."""
 
 
+class PlatoonRun:
+    """One event x scenario being stepped: AV commands in, next state and collision check out.
+
+    The single stepping path shared by :func:`run_event`, the gymnasium environment and training. At each
+    step the commands (one per AV, indexed by vehicle) are bounded (Eq. 7) and passed through the lag
+    (Eq. 22); the head replays the recording exactly; the backend moves everybody; a collision (SUMO's report
+    or a bumper gap <= ``sim.collision_gap``) is recorded and ends the run.
+    """
+
+    def __init__(self, event: Event, scenario: str, cfg: Config, backend: Any = None,
+                 road: float | None = None) -> None:
+        from akhcfs_sumo.sim.cosim import SumoPlatoon, road_length, vehicle_ids
+
+        self.event, self.scenario, self.cfg = event, scenario, cfg
+        n_f = len(scenario)
+        if backend is None:
+            backend = SumoPlatoon(cfg)
+        if road is None:
+            road = road_length() if isinstance(backend, SumoPlatoon) else math.inf
+        check_fits(event, n_f, cfg, road)
+        self.backend = backend
+        self.dt = cfg.sim.dt
+        self.state = initial_state(float(event.v[0]), head_start_position(event, n_f, cfg), scenario, cfg)
+        backend.reset(self.state, scenario)
+        rec_x = np.asarray(event.x, dtype=float)
+        self.head_v_next = ((rec_x[1:] - rec_x[:-1]) / self.dt).tolist()  # v_k = (x_{k+1} - x_k) / dt
+        self.n_steps = len(self.head_v_next)
+        self.av_idx = [i for i, f in enumerate(self.state.is_av) if f]
+        self.ids = vehicle_ids(scenario)
+        self._v_next = [0.0] * self.state.n_vehicles
+        self.collision, self.collision_step, self.collision_pair, self.collision_source = False, -1, None, ""
+        self.n_nonfinite = self.n_clipped = 0
+
+    @property
+    def done(self) -> bool:
+        """True after a collision or at the end of the event."""
+        return self.collision or self.state.k >= self.n_steps
+
+    def step(self, commands: Sequence[float]) -> bool:
+        """Advance one step with ``commands[i]`` for every AV i (other entries ignored); True on collision."""
+        state, cfg, dt = self.state, self.cfg, self.dt
+        avcfg, a_bound = cfg.av, cfg.av.a_bound
+        v_next = self._v_next
+        a_next = []
+        for i in self.av_idx:
+            u = commands[i]
+            if not (-a_bound <= u <= a_bound):
+                if u != u or u in (math.inf, -math.inf):
+                    self.n_nonfinite += 1
+                else:
+                    self.n_clipped += 1
+            vn, an = lag_step(state.v[i], state.a[i], u, avcfg, dt)
+            v_next[i] = vn
+            a_next.append(an)
+        sumo_col = self.backend.step(state, self.head_v_next[state.k], v_next)
+        for i, an in zip(self.av_idx, a_next, strict=True):
+            state.a[i] = an
+        x, L, gap_min = state.x, state.length, cfg.sim.collision_gap
+        for i in range(1, len(x)):
+            if x[i - 1] - L - x[i] <= gap_min:
+                self.collision, self.collision_step = True, state.k
+                self.collision_pair, self.collision_source = (self.ids[i], self.ids[i - 1]), "gap"
+                return True
+        if sumo_col:
+            pairs = self.backend.collisions()
+            self.collision, self.collision_step, self.collision_source = True, state.k, "sumo"
+            self.collision_pair = pairs[0] if pairs else None
+            return True
+        return False
+
+
 def run_event(event: Event, scenario: str, controller: Controller, cfg: Config, *, seed: int = 0,
               backend: Any = None, road: float | None = None, max_steps: int | None = None,
               on_step: Any = None) -> RunResult:
@@ -155,72 +227,36 @@ def run_event(event: Event, scenario: str, controller: Controller, cfg: Config, 
 
     Returns:
         the run's :class:`RunResult` with its trace.
-
     """
-    from akhcfs_sumo.sim.cosim import SumoPlatoon, road_length, vehicle_ids
-
     t0 = time.perf_counter()
-    n_f = len(scenario)
-    if backend is None:
-        backend = SumoPlatoon(cfg)
-    if road is None:
-        road = road_length() if isinstance(backend, SumoPlatoon) else math.inf
-    check_fits(event, n_f, cfg, road)
-    x0 = head_start_position(event, n_f, cfg)
-    state = initial_state(float(event.v[0]), x0, scenario, cfg)
+    run = PlatoonRun(event, scenario, cfg, backend, road)
     controller.reset(scenario, cfg, seed)
-    backend.reset(state, scenario)
-    dt = cfg.sim.dt
-    rec_x = np.asarray(event.x, dtype=float)
-    head_v_next = ((rec_x[1:] - rec_x[:-1]) / dt).tolist()  # v_k = (x_{k+1} - x_k) / dt: exact replay
-    n_steps = len(head_v_next) if max_steps is None else min(max_steps, len(head_v_next))
-    av_idx = [i for i, f in enumerate(state.is_av) if f]
-    avcfg, a_bound, L, gap_min = cfg.av, cfg.av.a_bound, cfg.vehicle.length, cfg.sim.collision_gap
+    controller.bind_event(run.head_v_next)
+    state = run.state
+    n_steps = run.n_steps if max_steps is None else min(max_steps, run.n_steps)
     n = state.n_vehicles
     xs = [tuple(state.x)]
     vs = [tuple(state.v)]
     as_ = [tuple(state.a)]
     us: list[tuple[float, ...]] = []
     nan_u = [math.nan] * n
-    v_next = [0.0] * n
-    n_bad = n_clip = 0
-    collision, c_step, c_pair, c_src = False, -1, None, ""
-    ids = vehicle_ids(scenario)
-    for k in range(n_steps):
+    av_idx = run.av_idx
+    act = controller.act
+    for _ in range(n_steps):
         u_row = list(nan_u)
-        a_next: dict[int, float] = {}
         for i in av_idx:
-            u = controller.act(state, i)
-            if not (-a_bound <= u <= a_bound):
-                if u != u or u in (math.inf, -math.inf):
-                    n_bad += 1
-                else:
-                    n_clip += 1
-            vn, an = lag_step(state.v[i], state.a[i], u, avcfg, dt)
-            v_next[i] = vn
-            a_next[i] = an
-            u_row[i] = u
-        sumo_col = backend.step(state, head_v_next[k], v_next)
-        for i, an in a_next.items():
-            state.a[i] = an
+            u_row[i] = act(state, i)
+        hit = run.step(u_row)
         xs.append(tuple(state.x))
         vs.append(tuple(state.v))
         as_.append(tuple(state.a))
         us.append(tuple(u_row))
         if on_step is not None:
             on_step(state)
-        x = state.x
-        for i in range(1, n):
-            if x[i - 1] - L - x[i] <= gap_min:
-                collision, c_step, c_pair, c_src = True, state.k, (ids[i], ids[i - 1]), "gap"
-                break
-        if sumo_col and not collision:
-            pairs = backend.collisions()
-            collision, c_step, c_src = True, state.k, "sumo"
-            c_pair = pairs[0] if pairs else None
-        if collision:
+        if hit:
             break
     trace = Trace(np.array(xs), np.array(vs), np.array(as_),
-                  np.array(us) if us else np.zeros((0, n)), dt, state.is_av, L)
-    return RunResult(event.event_id, scenario, controller.name, seed, len(us), len(head_v_next), collision,
-                     c_step, c_pair, c_src, n_bad, n_clip, time.perf_counter() - t0, trace)
+                  np.array(us) if us else np.zeros((0, n)), cfg.sim.dt, state.is_av, state.length)
+    return RunResult(event.event_id, scenario, controller.name, seed, len(us), run.n_steps, run.collision,
+                     run.collision_step, run.collision_pair, run.collision_source, run.n_nonfinite, run.n_clipped,
+                     time.perf_counter() - t0, trace)

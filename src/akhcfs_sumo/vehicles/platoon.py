@@ -123,3 +123,27 @@ class PlatoonModel:
         s.a = a_next
         s.k += 1
         return s
+
+
+class HeadPredictor:
+    """How lookahead rollouts predict the platoon head (``sim.head_prediction``; paper_readings R5).
+
+    ``constant_speed`` holds the head's current speed (no recorded data is read); ``oracle`` reads the
+    recording's future (for ablation only; needs the event).
+    """
+
+    def __init__(self, mode: str = "constant_speed", head_v_next: Sequence[float] | None = None) -> None:
+        if mode not in ("constant_speed", "oracle"):
+            raise ValueError(f"unknown head prediction {mode!r}")
+        if mode == "oracle" and head_v_next is None:
+            raise ValueError("oracle head prediction needs the recorded head speeds")
+        self.mode = mode
+        self.head_v_next = list(head_v_next or [])
+
+    def speeds(self, state: PlatoonState, horizon: int) -> list[float]:
+        """The head's predicted next speeds for steps k .. k+horizon-1 [m/s]."""
+        if self.mode == "constant_speed":
+            return [state.v[0]] * horizon
+        seq = self.head_v_next[state.k: state.k + horizon]
+        last = seq[-1] if seq else state.v[0]
+        return seq + [last] * (horizon - len(seq))

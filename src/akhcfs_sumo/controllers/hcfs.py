@@ -1,0 +1,70 @@
+"""HCFS, the fixed-coefficient hybrid of Section 2 (Eqs. 1-2, Pseudo-code 1), built from TD3 and CACC.
+
+At each step and for each AV: predict one step ahead from the cloned state with the TD3 action and with the
+CACC action (Pseudo-code 1, line 4), compare the two rewards and blend (Eq. 1, with beta of Eq. 2):
+
+* ``r_TD3 > r_CACC``: alpha = 0, beta = 0, ``a = a_TD3`` (TD3 alone);
+* otherwise: alpha = 1, beta = 0.5, ``a = (1 - beta) a_CACC + beta a_TD3``.
+
+The text and Eq. (1) agree on this; Pseudo-code 1 (lines 8-11) swaps the branches, which with beta = 0.5 gives
+the same blend but would use CACC alone when TD3 is better, contradicting the text (paper_readings R15).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from akhcfs_sumo.config import Config
+from akhcfs_sumo.controllers.base import Controller, make_controller, register
+from akhcfs_sumo.controllers.cacc import CACCController
+from akhcfs_sumo.controllers.lookahead import Lookahead
+from akhcfs_sumo.vehicles.platoon import HeadPredictor, PlatoonState
+
+BETA = 0.5
+"""The blending coefficient of Eq. (2) when alpha = 1."""
+
+
+@register("hcfs")
+class HCFSController(Controller):
+    """Fixed-blend hybrid of a learned policy (TD3 by default) and CACC (Eqs. 1-2)."""
+
+    name = "hcfs"
+
+    def __init__(self, cfg: Config, rl: Controller | None = None, beta: float = BETA, **td3_options: Any) -> None:
+        self.cfg = cfg
+        self.rl = rl if rl is not None else make_controller("td3", cfg, **td3_options)
+        self.cacc = CACCController(cfg)
+        self.beta = beta
+        self.lookahead = Lookahead(cfg)
+        self.last: dict[int, tuple[float, float, float, float]] = {}
+
+    def reset(self, scenario: str, cfg: Config, seed: int = 0) -> None:
+        """Reset both base controllers."""
+        self.cfg = cfg
+        self.rl.reset(scenario, cfg, seed)
+        self.cacc.reset(scenario, cfg, seed)
+        self.lookahead = Lookahead(cfg)
+        self.last.clear()
+
+    def bind_event(self, head_v_next: list[float]) -> None:
+        """Oracle head prediction (ablation only) reads the recording."""
+        if self.cfg.sim.head_prediction == "oracle":
+            self.lookahead.head = HeadPredictor("oracle", head_v_next)
+
+    def act(self, state: PlatoonState, ego: int) -> float:
+        """Eq. (1): TD3 alone if its predicted reward is higher, else the beta-blend."""
+        a_rl = self.rl.act(state, ego)
+        a_cacc = self.cacc.act(state, ego)
+        r_rl = self.lookahead.one_step_reward(state, ego, a_rl)  # Pseudo-code 1, line 4
+        r_cacc = self.lookahead.one_step_reward(state, ego, a_cacc)
+        if r_rl > r_cacc:  # Eq. (2): alpha = 0 -> beta = 0
+            a = a_rl
+        else:  # Eq. (2): alpha = 1 -> beta = 0.5; Eq. (1) second branch
+            a = (1.0 - self.beta) * a_cacc + self.beta * a_rl
+        self.last[ego] = (a_rl, a_cacc, r_rl, r_cacc)
+        return a
+
+    def describe(self) -> dict[str, Any]:
+        """The two base controllers and beta."""
+        return {"name": self.name, "beta": self.beta, "rl": self.rl.describe(), "cacc": self.cacc.describe(),
+                "head_prediction": self.cfg.sim.head_prediction}
