@@ -17,7 +17,7 @@ SPLIT ?= test
 STEPS ?=
 PYTEST_ARGS ?=
 
-.PHONY: setup test test-fast lint experiment gui bench net data help clean
+.PHONY: setup test test-fast lint experiment gui bench net data train help clean
 
 help:
 	@echo "make experiment SCENARIO=HAAA CONTROLLER=cacc [EVENTS=N]   headless runs of every test event"
@@ -50,6 +50,10 @@ experiment: $(STAMP)
 gui: $(STAMP)
 	$(AKHCFS) gui --scenario $(SCENARIO) --controller $(CONTROLLER) $(if $(EVENT),--event $(EVENT)) \
 		$(if $(STEPS),--steps $(STEPS))
+
+# Train the TD3 policy (controllers/td3.yaml) and ship it as controllers/td3_policy.pt with its curve and log.
+train: $(STAMP)
+	$(AKHCFS) train --out runs/td3 --export controllers/td3_policy.pt $(if $(RESUME),--resume,--force)
 
 bench: $(STAMP)
 	$(AKHCFS) bench --out benchmarks

@@ -56,7 +56,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", default=None, metavar="YAML", help="extra YAML config merged over the defaults")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override one config key, e.g. --set reward.x_max=80 (repeatable)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the run (recorded with every result)")
+    p.add_argument("--seed", type=int, default=None, help="seed of the run (default 0; recorded with every result)")
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
@@ -83,7 +83,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     if any(c in name for c in "/\\") or name.startswith("."):
         raise UserError(f"--name {name!r}: must be a plain folder name")
     out = Path(args.out) if args.out else EXPERIMENTS_DIR / "results" / name
-    spec = ExperimentSpec(controller, tuple(scenarios), tuple(events), args.seed, out, cat.data_version,
+    spec = ExperimentSpec(controller, tuple(scenarios), tuple(events), args.seed or 0, out, cat.data_version,
                           args.data or str(DEFAULT_CATALOGUE.relative_to(DEFAULT_CATALOGUE.parents[1])),
                           args.split)
     df = run_experiment(spec, cfg, progress=not args.no_progress)
@@ -119,7 +119,7 @@ def cmd_gui(args: argparse.Namespace) -> int:
         if shot is not None and seen["n"] == max(1, args.steps - 1):
             backend.screenshot(shot)
 
-    res = run_event(event, scenario, controller, cfg, seed=args.seed, backend=backend, max_steps=args.steps,
+    res = run_event(event, scenario, controller, cfg, seed=args.seed or 0, backend=backend, max_steps=args.steps,
                     on_step=on_step)
     backend.close()
     print(f"gui: event {event.event_id}, scenario {scenario}, {res.steps} steps, collision: {res.collision}"
@@ -150,6 +150,43 @@ def cmd_data(args: argparse.Namespace) -> int:
     print("  sources: " + ", ".join(f"{k} {v}" for k, v in sorted(sources.items())))
     print(f"  duration: {durations.min():.1f}-{durations.max():.1f} s (median {np.median(durations):.1f}); "
           f"longest travel {max(e.travel for e in cat):.0f} m")
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    """Train the TD3 car-following policy; export it to controllers/td3_policy.pt."""
+    from akhcfs_sumo.config import apply_overrides, from_dict, read_yaml
+    from akhcfs_sumo.train import TrainConfig, Trainer, export_policy
+
+    tpath = Path(args.train_config)
+    data = read_yaml(tpath).get("train", {}) if tpath.is_file() else {}
+    if tpath.is_file() and set(read_yaml(tpath)) - {"train"}:
+        raise ConfigError(f"{tpath}: unknown top-level key(s) {sorted(set(read_yaml(tpath)) - {'train'})}")
+    tcfg = from_dict(TrainConfig, apply_overrides(data, args.train_overrides), prefix="train")
+    extra = ([f"total_steps={args.steps}"] if args.steps is not None else []) + (
+        [f"seed={args.seed}"] if args.seed is not None else [])
+    if extra:
+        tcfg = from_dict(TrainConfig, apply_overrides(data, [*args.train_overrides, *extra]), prefix="train")
+    cfg = build_config(None, args.config, args.overrides)
+    cat = load_data(args.data)
+    out = Path(args.out)
+    trainer = Trainer(tcfg, cfg, cat, out, progress=not args.no_progress)
+    if args.resume:
+        trainer.resume()
+    elif (out / "trainer_state.json").exists() and not args.force:
+        raise UserError(f"{out} already holds a training; use --resume to continue it or --force to restart")
+    trainer.train()
+    if args.export:
+        p = export_policy(trainer, Path(args.export))
+        import shutil
+
+        for f in ("learning_curve.png", "train_log.csv", "train.json"):
+            if (out / f).is_file():
+                shutil.copy(out / f, Path(args.export).with_name(f"td3_{f}"))
+        print(f"policy written to {p}")
+    last = trainer.log[-1] if trainer.log else {}
+    print(f"trained {trainer.agent.env_steps} steps in {trainer.wall_s:.0f} s; last evaluation: return "
+          f"{last.get('eval_mean_return', float('nan')):.2f}, collisions {last.get('eval_collisions', 0):.0f}")
     return 0
 
 
@@ -211,6 +248,24 @@ def build_parser() -> argparse.ArgumentParser:
     i = dsub.add_parser("info", help="describe a catalogue or data file")
     i.add_argument("--data", default=None, metavar="PATH", help="catalogue folder or data file (default shipped)")
     i.set_defaults(func=cmd_data)
+
+    t = sub.add_parser("train", help="train the TD3 policy on the train split (3 followers)",
+                       description="Shared-policy TD3 on every AV of 3-follower platoons over the train split; "
+                                   "checkpoints, TensorBoard, CSV log and learning curve in --out; --resume "
+                                   "continues exactly.")
+    t.add_argument("--train-config", default=str(CONTROLLERS_DIR / "td3.yaml"), metavar="YAML",
+                   help="training + TD3 hyperparameters (default controllers/td3.yaml)")
+    t.add_argument("--train-set", dest="train_overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a training key, e.g. --train-set td3.policy_delay=500 (repeatable)")
+    t.add_argument("--steps", type=int, default=None, help="total AV transitions (overrides total_steps)")
+    t.add_argument("--out", default="runs/td3", help="training folder (checkpoints, logs)")
+    t.add_argument("--resume", action="store_true", help="continue the training in --out exactly")
+    t.add_argument("--force", action="store_true", help="start over even if --out holds a training")
+    t.add_argument("--export", default=None, metavar="PT",
+                   help="write the trained policy here (make train: controllers/td3_policy.pt)")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_common(t)
+    t.set_defaults(func=cmd_train)
 
     s = sub.add_parser("scenarios", help="list the mixed scenarios")
     s.add_argument("--followers", type=int, default=4, help="3 or 4")

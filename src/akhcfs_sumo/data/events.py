@@ -52,6 +52,10 @@ class Event:
         follower_v0: recorded follower speed at the first sample [m/s] (nan where unknown).
         follower_gap0: recorded bumper-to-bumper gap at the first sample [m] (nan where unknown).
         meta: free-form provenance (lane, NGSIM ids, start time, file), JSON-serialisable.
+        follower_gap: the recorded bumper-to-bumper gap series [m], shape (n,), where the source has it; used
+            by the de-duplication when a catalogue is built, and **not stored** in catalogues (``None`` after
+            :func:`load_catalogue`).
+
     """
 
     event_id: str
@@ -63,6 +67,7 @@ class Event:
     follower_v0: float = math.nan
     follower_gap0: float = math.nan
     meta: dict[str, Any] = field(default_factory=dict)
+    follower_gap: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def n_samples(self) -> int:
@@ -106,6 +111,9 @@ class Event:
                 f"event {self.event_id}: leader speed {np.max(self.v):.1f} m/s exceeds 60 m/s "
                 "(feet passed as metres?)"
             )
+        if self.follower_gap is not None and (self.follower_gap.shape != (n,)
+                                              or not np.all(np.isfinite(self.follower_gap))):
+            raise DataError(f"event {self.event_id}: follower_gap must be {n} finite values")
 
 
 class Catalogue(Sequence[Event]):
@@ -174,16 +182,41 @@ def _atomic_write_bytes(path: Path, data: bytes) -> None:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
 
 
-def save_catalogue(cat: Catalogue, folder: str | Path) -> None:
-    """Write ``cat`` to ``folder`` (created if needed) in the catalogue format; every file atomically."""
-    import io
+def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """An ``.npz`` (deflate-compressed zip of ``.npy``) with fixed entry timestamps, so equal arrays give equal bytes.
 
+    ``np.savez_compressed`` stamps every zip entry with the current time, which would make two builds of the same
+    catalogue differ. The result reads with ``np.load(..., allow_pickle=False)`` like any ``.npz``.
+    """
+    import io
+    import zipfile
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, mode="w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, arr in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.create_system = 3
+            info.external_attr = 0o644 << 16
+            with zf.open(info, mode="w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.ascontiguousarray(arr), allow_pickle=False)
+    return buf.getvalue()
+
+
+def save_catalogue(cat: Catalogue, folder: str | Path) -> None:
+    """Write ``cat`` to ``folder`` (created if needed) in the catalogue format; every file atomically.
+
+    The output is a pure function of the catalogue's content: saving the same catalogue twice gives the same bytes.
+    """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -202,11 +235,10 @@ def save_catalogue(cat: Catalogue, folder: str | Path) -> None:
     cat_x = np.concatenate([e.x for e in cat]) if len(cat) else np.zeros(0)
     cat_v = np.concatenate([e.v for e in cat]) if len(cat) else np.zeros(0)
     cat_a = np.concatenate([e.a for e in cat]) if len(cat) else np.zeros(0)
-    buf = io.BytesIO()
-    np.savez_compressed(buf, x=cat_x.astype(np.float64), v=cat_v.astype(np.float64),
-                        a=cat_a.astype(np.float64), offsets=offsets)
-    _atomic_write_bytes(folder / LEADER_NPZ, buf.getvalue())
-    _atomic_write_bytes(folder / EVENTS_CSV, df.to_csv(index=False, float_format="%.17g").encode())
+    npz = _npz_bytes({"x": cat_x.astype(np.float64), "v": cat_v.astype(np.float64),
+                      "a": cat_a.astype(np.float64), "offsets": offsets})
+    _atomic_write_bytes(folder / LEADER_NPZ, npz)
+    _atomic_write_bytes(folder / EVENTS_CSV, df.to_csv(index=False).encode())
     if cat.split_of:
         sp = pd.DataFrame({"event_id": cat.ids, "split": [cat.split_of.get(i, "") for i in cat.ids]})
         _atomic_write_bytes(folder / SPLIT_CSV, sp.to_csv(index=False).encode())
@@ -216,8 +248,17 @@ def save_catalogue(cat: Catalogue, folder: str | Path) -> None:
     _atomic_write_bytes(folder / MANIFEST_JSON, (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode())
 
 
+def _one_line(text: object) -> str:
+    return " ".join(str(text).split())
+
+
 def load_catalogue(folder: str | Path) -> Catalogue:
-    """Read a catalogue folder written by :func:`save_catalogue`; :class:`DataError` on any problem."""
+    """Read a catalogue folder written by :func:`save_catalogue`; :class:`DataError` on any problem.
+
+    Checks: both data files present and readable, index and arrays consistent, every event valid
+    (:meth:`Event.validate`), ``meta`` valid JSON, ``split.csv`` naming only known events, and -- when
+    ``MANIFEST.json`` records a ``data_version`` -- the content hash matching it (a modified or corrupt catalogue).
+    """
     folder = Path(folder)
     if not folder.is_dir():
         raise DataError(f"catalogue folder {folder} does not exist")
@@ -225,43 +266,77 @@ def load_catalogue(folder: str | Path) -> Catalogue:
         if not (folder / name).is_file():
             raise DataError(f"catalogue {folder}: missing {name}")
     try:
-        df = pd.read_csv(folder / EVENTS_CSV, dtype={"event_id": str, "source": str, "meta": str})
+        df = pd.read_csv(folder / EVENTS_CSV, dtype={"event_id": str, "source": str, "meta": str},
+                         keep_default_na=False, na_values={"follower_v0": ["", "nan", "NaN"],
+                                                           "follower_gap0": ["", "nan", "NaN"]})
     except Exception as exc:  # pandas raises many types
-        raise DataError(f"catalogue {folder / EVENTS_CSV}: unreadable ({exc})") from None
+        raise DataError(f"catalogue {folder / EVENTS_CSV}: unreadable ({_one_line(exc)})") from None
     need = {"event_id", "source", "n_samples", "dt"}
     if missing := need - set(df.columns):
         raise DataError(f"catalogue {folder / EVENTS_CSV}: missing column(s) {sorted(missing)}")
     try:
         with np.load(folder / LEADER_NPZ, allow_pickle=False) as z:
-            arrs = {k: z[k] for k in ("x", "v", "a", "offsets")}
+            arrs = {k: np.asarray(z[k]) for k in ("x", "v", "a", "offsets")}
     except Exception as exc:
-        raise DataError(f"catalogue {folder / LEADER_NPZ}: unreadable or incomplete ({exc})") from None
+        raise DataError(f"catalogue {folder / LEADER_NPZ}: unreadable or incomplete ({_one_line(exc)})") from None
     off = arrs["offsets"]
-    if off.shape != (len(df) + 1,) or off[-1] != arrs["x"].shape[0]:
+    n_tot = arrs["x"].shape[0]
+    if (off.ndim != 1 or off.shape != (len(df) + 1,) or off.dtype.kind not in "iu" or off[0] != 0
+            or off[-1] != n_tot or np.any(np.diff(off) < 0)
+            or any(arrs[k].shape != (n_tot,) or arrs[k].dtype.kind != "f" for k in ("x", "v", "a"))):
         raise DataError(f"catalogue {folder}: {LEADER_NPZ} does not match {EVENTS_CSV} ({len(df)} events)")
     events = []
     for i, row in enumerate(df.itertuples(index=False)):
         s, t = int(off[i]), int(off[i + 1])
-        if t - s != int(row.n_samples):
+        try:
+            n_idx = int(row.n_samples)
+            dt = float(row.dt)
+            meta = json.loads(row.meta) if isinstance(getattr(row, "meta", None), str) and row.meta else {}
+            v0 = float(getattr(row, "follower_v0", math.nan))
+            gap0 = float(getattr(row, "follower_gap0", math.nan))
+        except (TypeError, ValueError) as exc:
+            raise DataError(f"catalogue {folder / EVENTS_CSV}: event {row.event_id}: bad index row "
+                            f"({_one_line(exc)})") from None
+        if not isinstance(meta, dict):
+            raise DataError(f"catalogue {folder / EVENTS_CSV}: event {row.event_id}: meta is not a JSON object")
+        if t - s != n_idx:
             raise DataError(f"catalogue {folder}: event {row.event_id} has {t - s} samples, index says "
                             f"{row.n_samples}")
-        meta = json.loads(row.meta) if isinstance(getattr(row, "meta", None), str) and row.meta else {}
-        ev = Event(str(row.event_id), str(row.source), float(row.dt), arrs["x"][s:t].copy(),
-                   arrs["v"][s:t].copy(), arrs["a"][s:t].copy(),
-                   float(getattr(row, "follower_v0", math.nan)), float(getattr(row, "follower_gap0", math.nan)),
-                   meta)
-        ev.validate()
+        ev = Event(str(row.event_id), str(row.source), dt, arrs["x"][s:t].astype(np.float64),
+                   arrs["v"][s:t].astype(np.float64), arrs["a"][s:t].astype(np.float64), v0, gap0, meta)
+        try:
+            ev.validate()
+        except DataError as exc:
+            raise DataError(f"catalogue {folder}: {exc}") from None
         events.append(ev)
     split: dict[str, str] = {}
     if (folder / SPLIT_CSV).is_file():
-        sp = pd.read_csv(folder / SPLIT_CSV, dtype=str)
+        try:
+            sp = pd.read_csv(folder / SPLIT_CSV, dtype=str, keep_default_na=False)
+        except Exception as exc:
+            raise DataError(f"{folder / SPLIT_CSV}: unreadable ({_one_line(exc)})") from None
         if not {"event_id", "split"} <= set(sp.columns):
             raise DataError(f"{folder / SPLIT_CSV}: needs columns event_id, split")
         split = dict(zip(sp["event_id"], sp["split"], strict=True))
+        known = {e.event_id for e in events}
+        if unknown := sorted(set(split) - known):
+            raise DataError(f"{folder / SPLIT_CSV}: {len(unknown)} unknown event id(s), e.g. {unknown[0]!r}")
+        if empty := sorted(k for k, v in split.items() if not v):
+            raise DataError(f"{folder / SPLIT_CSV}: event {empty[0]!r} has an empty split")
     manifest: dict[str, Any] = {}
     if (folder / MANIFEST_JSON).is_file():
         try:
             manifest = json.loads((folder / MANIFEST_JSON).read_text())
-        except json.JSONDecodeError as exc:
-            raise DataError(f"{folder / MANIFEST_JSON}: not valid JSON ({exc})") from None
-    return Catalogue(events, split, manifest)
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise DataError(f"{folder / MANIFEST_JSON}: not valid JSON ({_one_line(exc)})") from None
+        if not isinstance(manifest, dict):
+            raise DataError(f"{folder / MANIFEST_JSON}: not a JSON object")
+    try:
+        cat = Catalogue(events, split, manifest)
+    except DataError as exc:
+        raise DataError(f"catalogue {folder}: {exc}") from None
+    recorded = manifest.get("data_version")
+    if recorded is not None and recorded != cat.data_version:
+        raise DataError(f"catalogue {folder}: content hash {cat.data_version} does not match the data_version "
+                        f"{recorded} in {MANIFEST_JSON} (modified or corrupt catalogue)")
+    return cat

@@ -1,0 +1,343 @@
+"""``make train``: the paper's TD3 training (Section 4.2) on the train split with 3 followers.
+
+Each episode takes a train event and one of the 7 three-follower mixed scenarios (sampled by the trainer's
+seeded generator). Every AV of the platoon runs the same policy with its own exploration noise and every AV
+transition feeds the one replay buffer (parameter sharing). The platoon is stepped by the exact platoon
+model (``tests/test_cosim.py`` shows it equals SUMO to 1e-13 m), or by SUMO with ``backend: sumo``.
+
+Held-back train events (``holdout_fraction``) are evaluated noise-free at intervals in all 7 scenarios.
+Logs: TensorBoard scalars (if tensorboard is installed), ``train_log.csv``, ``learning_curve.png`` and
+``train.json`` (full hyperparameters, seed, code and data versions). Checkpoints (``checkpoint.pt`` +
+``trainer_state.json``) hold everything for an exact resume: networks, optimisers, replay buffer, RNG states,
+counters, and the episode in progress; ``--resume`` continues bit for bit.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from akhcfs_sumo.agents.td3 import TD3Agent, TD3Config
+from akhcfs_sumo.config import Config, config_hash
+from akhcfs_sumo.data.events import Catalogue, Event
+from akhcfs_sumo.errors import CheckpointError, ConfigError
+from akhcfs_sumo.experiment import write_atomic
+from akhcfs_sumo.mdp import normalised_observation, step_reward
+from akhcfs_sumo.provenance import code_version, now_iso, versions
+from akhcfs_sumo.scenarios import mixed_scenarios
+from akhcfs_sumo.sim.run import ModelBackend, PlatoonRun
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Training schedule (the TD3 hyperparameters are in ``td3``)."""
+
+    total_steps: int = 300_000
+    """AV transitions to train for (every AV step of a platoon is one transition) [steps]"""
+    n_followers: int = 3
+    """followers per platoon during training (Section 4.2: 3)"""
+    holdout_fraction: float = 0.1
+    """share of the train split held back for noise-free evaluation [-]"""
+    eval_every: int = 20_000
+    """evaluate every this many transitions [steps]"""
+    eval_events: int = 20
+    """held-back events per evaluation (each in all mixed scenarios) [events]"""
+    checkpoint_every: int = 20_000
+    """write a checkpoint every this many transitions [steps]"""
+    backend: str = "model"
+    """platoon stepping: 'model' (exact platoon model) or 'sumo' (libsumo)"""
+    seed: int = 0
+    """seed of the trainer (event/scenario sampling, held-back split) and of the agent"""
+    td3: TD3Config = field(default_factory=TD3Config)
+    """TD3 hyperparameters"""
+
+
+def split_holdout(train: Catalogue, fraction: float, seed: int) -> tuple[list[Event], list[Event]]:
+    """Deterministic split of the train events into (fit, held-back) by a seeded permutation."""
+    events = list(train)
+    rng = np.random.default_rng(seed + 7919)
+    order = rng.permutation(len(events))
+    n_hold = max(1, round(fraction * len(events))) if fraction > 0 else 0
+    hold = sorted(order[:n_hold].tolist())
+    fit = sorted(order[n_hold:].tolist())
+    return [events[i] for i in fit], [events[i] for i in hold]
+
+
+def evaluate_policy(agent: TD3Agent, events: list[Event], scenarios: list[str], cfg: Config) -> dict[str, float]:
+    """Noise-free returns of the greedy policy on ``events`` x ``scenarios`` (platoon model)."""
+    returns, collisions, steps, jerks = [], 0, 0, []
+    for ev in events:
+        for sc in scenarios:
+            run = PlatoonRun(ev, sc, cfg, ModelBackend(cfg))
+            st, avs = run.state, run.av_idx
+            ret = dict.fromkeys(avs, 0.0)
+            cmds = [0.0] * st.n_vehicles
+            while not run.done:
+                obs = np.array([normalised_observation(st, i) for i in avs])
+                acts = agent.act(obs, explore=False)[:, 0]
+                a_prev = [st.a[i] for i in avs]
+                for j, i in enumerate(avs):
+                    cmds[i] = float(acts[j])
+                run.step(cmds)
+                for j, i in enumerate(avs):
+                    ret[i] += step_reward(st, i, a_prev[j], cfg.reward, cfg.av.a_bound)
+                    jerks.append(abs(st.a[i] - a_prev[j]) / st.dt)
+                steps += 1
+            collisions += int(run.collision)
+            returns.extend(ret.values())
+    return {"eval_mean_return": float(np.mean(returns)), "eval_collisions": float(collisions),
+            "eval_runs": float(len(events) * len(scenarios)), "eval_mean_abs_jerk": float(np.mean(jerks)),
+            "eval_steps": float(steps)}
+
+
+class Trainer:
+    """Runs (and resumes) one training of the shared-policy TD3 on the car-following task."""
+
+    def __init__(self, tcfg: TrainConfig, cfg: Config, catalogue: Catalogue, out_dir: Path,
+                 data_version: str = "", progress: bool = True) -> None:
+        if tcfg.n_followers not in (3, 4):
+            raise ConfigError(f"config key 'n_followers': must be 3 or 4, got {tcfg.n_followers}")
+        if tcfg.backend not in ("model", "sumo"):
+            raise ConfigError(f"config key 'backend': must be 'model' or 'sumo', got {tcfg.backend!r}")
+        self.tcfg, self.cfg, self.out = tcfg, cfg, Path(out_dir)
+        train = catalogue.subset("train") if catalogue.split_of else catalogue
+        self.fit_events, self.eval_events = split_holdout(train, tcfg.holdout_fraction, tcfg.seed)
+        self.eval_events = self.eval_events[: tcfg.eval_events]
+        self.scenarios = mixed_scenarios(tcfg.n_followers)
+        self.data_version = data_version or catalogue.data_version
+        self.progress = progress
+        td3 = TD3Config.from_dict({**tcfg.td3.to_dict(), "seed": tcfg.seed})
+        self.agent = TD3Agent(5, 1, -cfg.av.a_bound, cfg.av.a_bound, td3)
+        self.rng = np.random.default_rng(tcfg.seed)
+        self.episodes = 0
+        self.run: PlatoonRun | None = None
+        self.ep_return = 0.0
+        self.ep_returns: list[float] = []
+        self.log: list[dict[str, Any]] = []
+        self.wall_s = 0.0
+        self._backend: Any = None
+        self.hparams = {"train": {k: v for k, v in tcfg.__dict__.items() if k != "td3"}, "td3": td3.to_dict(),
+                        "config": cfg.to_dict()}
+
+    # ------------------------------------------------------------------ episodes
+    def _new_episode(self) -> None:
+        ev = self.fit_events[int(self.rng.integers(len(self.fit_events)))]
+        sc = self.scenarios[int(self.rng.integers(len(self.scenarios)))]
+        self.run = PlatoonRun(ev, sc, self.cfg, self._make_backend())
+        self.ep_return = 0.0
+
+    def _make_backend(self) -> Any:
+        if self.tcfg.backend == "model":
+            return ModelBackend(self.cfg)
+        from akhcfs_sumo.sim.cosim import SumoPlatoon
+
+        self._backend = self._backend or SumoPlatoon(self.cfg)
+        return self._backend
+
+    def _platoon_step(self) -> None:
+        """One platoon step: every AV acts (with noise), all transitions stored, updates as scheduled."""
+        run = self.run
+        assert run is not None
+        agent, st, avs = self.agent, run.state, run.av_idx
+        obs = [normalised_observation(st, i) for i in avs]
+        acts = agent.act(np.array(obs), explore=True)[:, 0]
+        cmds = [0.0] * st.n_vehicles
+        a_prev = [st.a[i] for i in avs]
+        for j, i in enumerate(avs):
+            cmds[i] = float(acts[j])
+        hit = run.step(cmds)
+        for j, i in enumerate(avs):
+            r = step_reward(st, i, a_prev[j], self.cfg.reward, self.cfg.av.a_bound)
+            self.ep_return += r / len(avs)
+            agent.observe(np.array(obs[j]), acts[j:j + 1], r, np.array(normalised_observation(st, i)), hit)
+            agent.maybe_update()
+        if run.done:
+            self.episodes += 1
+            self.ep_returns.append(self.ep_return)
+            self.run = None
+
+    # ------------------------------------------------------------------ checkpoints
+    def _trainer_state(self) -> dict[str, Any]:
+        ep = None
+        if self.run is not None:
+            st = self.run.state
+            ep = {"event_id": self.run.event.event_id, "scenario": self.run.scenario, "k": st.k, "x": st.x,
+                  "v": st.v, "a": st.a, "ep_return": self.ep_return, "n_nonfinite": self.run.n_nonfinite,
+                  "n_clipped": self.run.n_clipped}
+        return {"format": "akhcfs_sumo.trainer", "version": 1, "rng": self.rng.bit_generator.state,
+                "episodes": self.episodes, "ep_returns": self.ep_returns, "log": self.log, "episode": ep,
+                "env_steps": self.agent.env_steps, "wall_s": self.wall_s, "hparams_hash": config_hash(self.hparams)}
+
+    def save(self) -> None:
+        """Write checkpoint.pt (agent) then trainer_state.json (both atomic; cross-checked on resume)."""
+        self.agent.save(self.out / "checkpoint.pt")
+        write_atomic(self.out / "trainer_state.json", json.dumps(self._trainer_state()))
+
+    def resume(self) -> None:
+        """Restore the agent and the trainer from ``out_dir``; CheckpointError if absent or inconsistent."""
+        sp = self.out / "trainer_state.json"
+        if not sp.is_file():
+            raise CheckpointError(f"nothing to resume in {self.out} (no trainer_state.json)")
+        try:
+            s = json.loads(sp.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise CheckpointError(f"{sp}: corrupt ({exc})") from None
+        if s.get("format") != "akhcfs_sumo.trainer":
+            raise CheckpointError(f"{sp}: not a trainer state")
+        if s.get("hparams_hash") != config_hash(self.hparams):
+            raise CheckpointError(f"{sp}: saved with other hyperparameters or data; resume with the same config")
+        self.agent.restore(self.out / "checkpoint.pt")
+        if self.agent.env_steps != s["env_steps"]:
+            raise CheckpointError(f"{self.out}: checkpoint.pt ({self.agent.env_steps} steps) and trainer_state.json "
+                                  f"({s['env_steps']} steps) disagree (interrupted while saving?)")
+        self.rng.bit_generator.state = s["rng"]
+        self.episodes, self.ep_returns, self.log, self.wall_s = s["episodes"], s["ep_returns"], s["log"], s["wall_s"]
+        ep = s["episode"]
+        self.run = None
+        if ep is not None:
+            by_id = {e.event_id: e for e in self.fit_events}
+            if ep["event_id"] not in by_id:
+                raise CheckpointError(f"{sp}: event {ep['event_id']} is not in the training data")
+            self.run = PlatoonRun(by_id[ep["event_id"]], ep["scenario"], self.cfg, self._make_backend())
+            st = self.run.state
+            st.k, st.x, st.v, st.a = ep["k"], list(ep["x"]), list(ep["v"]), list(ep["a"])
+            self.run.n_nonfinite, self.run.n_clipped = ep["n_nonfinite"], ep["n_clipped"]
+            self.ep_return = ep["ep_return"]
+
+    # ------------------------------------------------------------------ main loop
+    def train(self, until: int | None = None) -> None:
+        """Train until ``until`` (default total_steps) transitions; checkpoints, evaluations, logs as scheduled."""
+        from tqdm import tqdm
+
+        target = self.tcfg.total_steps if until is None else min(until, self.tcfg.total_steps)
+        self.out.mkdir(parents=True, exist_ok=True)
+        writer = _tb_writer(self.out / "tb")
+        a = self.agent
+        next_eval = (a.env_steps // self.tcfg.eval_every + 1) * self.tcfg.eval_every
+        next_ckpt = (a.env_steps // self.tcfg.checkpoint_every + 1) * self.tcfg.checkpoint_every
+        bar = tqdm(total=target, initial=a.env_steps, desc="train td3", unit="step", disable=not self.progress,
+                   mininterval=1.0, dynamic_ncols=True)
+        t_seg, s_seg = time.perf_counter(), a.env_steps
+        try:
+            while a.env_steps < target:
+                if self.run is None:
+                    self._new_episode()
+                before = a.env_steps
+                self._platoon_step()
+                bar.update(a.env_steps - before)
+                if a.env_steps >= next_eval or a.env_steps >= target:
+                    now = time.perf_counter()
+                    sps = (a.env_steps - s_seg) / max(now - t_seg, 1e-9)
+                    self.wall_s += now - t_seg
+                    row = self._evaluate_and_log(sps, writer)
+                    bar.set_postfix(ret=f"{row['eval_mean_return']:.1f}", col=int(row["eval_collisions"]))
+                    next_eval += self.tcfg.eval_every
+                    t_seg, s_seg = time.perf_counter(), a.env_steps
+                if a.env_steps >= next_ckpt or a.env_steps >= target:
+                    self.wall_s += time.perf_counter() - t_seg
+                    t_seg, s_seg_keep = time.perf_counter(), a.env_steps
+                    self.save()
+                    s_seg = s_seg_keep
+                    next_ckpt += self.tcfg.checkpoint_every
+        except KeyboardInterrupt:
+            self.wall_s += time.perf_counter() - t_seg
+            self.save()
+            raise
+        finally:
+            bar.close()
+            if writer is not None:
+                writer.close()
+        self.write_reports()
+
+    def _evaluate_and_log(self, sps: float, writer: Any) -> dict[str, Any]:
+        ev = evaluate_policy(self.agent, self.eval_events, self.scenarios, self.cfg) if self.eval_events else {}
+        losses = self.agent.losses() if self.agent.critic_updates else {}
+        recent = self.ep_returns[-50:]
+        row = {"env_steps": self.agent.env_steps, "episodes": self.episodes,
+               "train_return": float(np.mean(recent)) if recent else math.nan, **ev,
+               **{k: float(v) for k, v in losses.items()}, "steps_per_s": sps, "wall_s": self.wall_s}
+        self.log.append(row)
+        if writer is not None:
+            for k, v in row.items():
+                if k != "env_steps" and isinstance(v, float) and math.isfinite(v):
+                    writer.add_scalar(k, v, self.agent.env_steps)
+            writer.flush()
+        return row
+
+    def write_reports(self) -> None:
+        """train_log.csv, learning_curve.png, train.json."""
+        if self.log:
+            buf = io.StringIO()
+            keys = list(dict.fromkeys(k for r in self.log for k in r))
+            w = csv.DictWriter(buf, fieldnames=keys)
+            w.writeheader()
+            w.writerows(self.log)
+            write_atomic(self.out / "train_log.csv", buf.getvalue())
+            plot_learning_curve(self.log, self.out / "learning_curve.png")
+        write_atomic(self.out / "train.json", json.dumps(self.record(), indent=2, default=str) + "\n")
+
+    def record(self) -> dict[str, Any]:
+        """The training record: hyperparameters, seed, data/code versions, steps, wall time, last evaluation."""
+        return {"hyperparameters": self.hparams, "seed": self.tcfg.seed, "data_version": self.data_version,
+                "code_version": code_version(), "versions": versions(), "env_steps": self.agent.env_steps,
+                "critic_updates": self.agent.critic_updates, "actor_updates": self.agent.actor_updates,
+                "episodes": self.episodes, "wall_s": round(self.wall_s, 2), "finished": now_iso(),
+                "fit_events": len(self.fit_events), "eval_events": [e.event_id for e in self.eval_events],
+                "last_eval": self.log[-1] if self.log else None}
+
+
+def _tb_writer(path: Path) -> Any:
+    """A TensorBoard SummaryWriter, or None when tensorboard is not installed."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        return None
+    return SummaryWriter(str(path))
+
+
+def plot_learning_curve(log: list[dict[str, Any]], path: Path) -> None:
+    """Evaluation return and collisions against training steps, as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = [r["env_steps"] for r in log]
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
+    ax[0].plot(steps, [r.get("eval_mean_return", math.nan) for r in log], "o-", label="held-back, noise-free")
+    ax[0].plot(steps, [r.get("train_return", math.nan) for r in log], ".-", alpha=0.6, label="training (noisy)")
+    ax[0].set_xlabel("AV transitions")
+    ax[0].set_ylabel("return per AV and episode")
+    ax[0].legend()
+    ax[0].grid(alpha=0.3)
+    ax[1].plot(steps, [r.get("eval_collisions", math.nan) for r in log], "s-", color="tab:red")
+    ax[1].set_xlabel("AV transitions")
+    ax[1].set_ylabel("collisions in held-back runs")
+    ax[1].grid(alpha=0.3)
+    fig.suptitle("TD3 car following: learning curve")
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".png.tmp")
+    tmp.write_bytes(buf.getvalue())
+    tmp.replace(path)
+
+
+def export_policy(trainer: Trainer, path: Path) -> Path:
+    """Write the trained actor as a small policy file for the ``td3`` controller."""
+    from akhcfs_sumo.controllers.td3 import save_policy
+
+    actor = trainer.agent.export_actor_numpy()
+    meta = {**trainer.record(), "exported": now_iso()}
+    return save_policy(path, list(actor.weights), list(actor.biases), actor.activation,
+                       float(actor.act_low[0]), float(actor.act_high[0]), meta)
