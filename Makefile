@@ -41,7 +41,7 @@ test-fast: $(STAMP)
 	$(PY) -m pytest -m "not slow" $(PYTEST_ARGS)
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check src tests benchmarks
+	$(VENV)/bin/ruff check src tests $(wildcard benchmarks)
 
 experiment: $(STAMP)
 	$(AKHCFS) experiment --scenario $(SCENARIO) --controller $(CONTROLLER) --split $(SPLIT) \

@@ -4,8 +4,8 @@ train:
   total_steps: 300000      # AV transitions
   n_followers: 3           # Section 4.2
   holdout_fraction: 0.1    # train events held back for noise-free evaluation
-  eval_every: 20000
-  eval_events: 20
+  eval_every: 10000
+  eval_events: 30
   checkpoint_every: 20000
   backend: model           # model (exact platoon model) | sumo
   seed: 0

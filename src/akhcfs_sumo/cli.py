@@ -29,8 +29,9 @@ def build_config(controller: str | None, config_path: str | None, overrides: lis
         data = read_yaml(default)
     if controller:
         cpath = CONTROLLERS_DIR / f"{controller}.yaml"
-        if cpath.is_file():
-            data = deep_merge(data, read_yaml(cpath))
+        if cpath.is_file():  # Config sections, plus `train` (make train) and `controller` (its options)
+            cdata = {k: v for k, v in read_yaml(cpath).items() if k not in ("train", "controller")}
+            data = deep_merge(data, cdata)
     if config_path:
         data = deep_merge(data, read_yaml(config_path))
     return from_dict(Config, apply_overrides(data, overrides))
@@ -177,8 +178,15 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise UserError(f"{out} already holds a training; use --resume to continue it or --force to restart")
     trainer.train()
     if args.export:
-        p = export_policy(trainer, Path(args.export))
         import shutil
+
+        best = out / "best_policy.pt"
+        if args.select == "best" and best.is_file():  # the policy of the best held-back evaluation
+            Path(args.export).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy(best, args.export)
+            p = Path(args.export)
+        else:
+            p = export_policy(trainer, Path(args.export))
 
         for f in ("learning_curve.png", "train_log.csv", "train.json"):
             if (out / f).is_file():
@@ -187,6 +195,19 @@ def cmd_train(args: argparse.Namespace) -> int:
     last = trainer.log[-1] if trainer.log else {}
     print(f"trained {trainer.agent.env_steps} steps in {trainer.wall_s:.0f} s; last evaluation: return "
           f"{last.get('eval_mean_return', float('nan')):.2f}, collisions {last.get('eval_collisions', 0):.0f}")
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """Compare controllers from experiment result folders; print and optionally write a Markdown table."""
+    from akhcfs_sumo.experiment import compare_controllers, format_table, write_atomic
+
+    tab = compare_controllers([Path(p) for p in args.results])
+    text = format_table(tab)
+    print(text)
+    if args.out:
+        header = args.title + "\n\n" if args.title else ""
+        write_atomic(Path(args.out), header + text + "\n")
     return 0
 
 
@@ -263,9 +284,17 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--force", action="store_true", help="start over even if --out holds a training")
     t.add_argument("--export", default=None, metavar="PT",
                    help="write the trained policy here (make train: controllers/td3_policy.pt)")
+    t.add_argument("--select", choices=("best", "last"), default="best",
+                   help="export the policy of the best held-back evaluation (default) or the last one")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_common(t)
     t.set_defaults(func=cmd_train)
+
+    c = sub.add_parser("compare", help="compare controllers from experiment result folders")
+    c.add_argument("results", nargs="+", help="experiment result folders (each with results.csv)")
+    c.add_argument("--out", default=None, metavar="MD", help="also write the table here")
+    c.add_argument("--title", default="", help="heading written above the table")
+    c.set_defaults(func=cmd_compare)
 
     s = sub.add_parser("scenarios", help="list the mixed scenarios")
     s.add_argument("--followers", type=int, default=4, help="3 or 4")

@@ -212,3 +212,28 @@ def select_events(cat: Catalogue, split: str, limit: int | None, ids: Sequence[s
     if not evs:
         raise UserError(f"no events selected (split {split!r} of {len(cat)} events)")
     return evs
+
+
+def compare_controllers(result_dirs: Sequence[Path]) -> pd.DataFrame:
+    """One row per (controller, followers): runs, collisions and AV means, from experiment result folders."""
+    rows = []
+    for d in result_dirs:
+        p = Path(d) / "results.csv"
+        if not p.is_file():
+            raise UserError(f"{p} does not exist (run the experiment first)")
+        df = pd.read_csv(p)
+        df["followers"] = df["scenario"].str.len()
+        for (ctl, nf), g in df.groupby(["controller", "followers"]):
+            runs = g.drop_duplicates(["scenario", "event_id"])
+            av = g[g["kind"] == "A"]
+            rows.append({
+                "controller": ctl, "followers": int(nf), "scenarios": g["scenario"].nunique(),
+                "runs": len(runs), "runs_with_collision": int(runs["run_collision"].sum()),
+                "av_collisions": int(av["collision"].sum()),
+                "mean_reward_av": av["episode_reward"].mean(), "mean_abs_jerk_av": av["mean_abs_jerk"].mean(),
+                "mean_speed_av": av["mean_speed"].mean(), "mean_abs_thw_error_av": av["mean_abs_thw_error"].mean(),
+                "mean_ttc_av": av["mean_ttc"].mean(), "av_vehicles_ttc_in_range": int(av["mean_ttc"].notna().sum()),
+                "min_gap_av": av["min_gap"].min(),
+            })
+    out = pd.DataFrame(rows)
+    return out.sort_values(["followers", "controller"]).reset_index(drop=True) if len(out) else out

@@ -112,9 +112,14 @@ class SumoPlatoon:
     speeds, advances SUMO by one step and reads the platoon back into the state.
     """
 
-    def __init__(self, cfg: Config, gui: bool = False, extra_args: list[str] | None = None) -> None:
+    def __init__(self, cfg: Config, gui: bool = False, extra_args: list[str] | None = None,
+                 emissions: bool = False) -> None:
         self.cfg = cfg
         self.gui = gui
+        self.emissions = emissions
+        """accumulate SUMO's fuel and CO2 emission model per vehicle during the run (costs 2 reads/vehicle/step)"""
+        self.fuel_mg: list[float] = []
+        self.co2_mg: list[float] = []
         self.extra_args = list(extra_args or [])
         self.ids: list[str] = []
         self._av_ids: list[tuple[int, str]] = []
@@ -183,6 +188,8 @@ class SumoPlatoon:
         self._set = ls.vehicle.setSpeed
         self._step = ls.simulationStep
         self._ncol = ls.simulation.getCollidingVehiclesNumber
+        self.fuel_mg = [0.0] * len(self.ids)
+        self.co2_mg = [0.0] * len(self.ids)
         # the state SUMO holds now is the initial state
         for i, vid in enumerate(self.ids):
             state.x[i] = self._pos(vid)
@@ -213,7 +220,18 @@ class SumoPlatoon:
             v[i] = vn
             x[i] = pos(vid)
         state.k += 1
+        if self.emissions:
+            fuel, co2 = self.ls.vehicle.getFuelConsumption, self.ls.vehicle.getCO2Emission
+            for i, vid in enumerate(ids):  # SUMO reports mg/s over the last step
+                self.fuel_mg[i] += fuel(vid) * dt
+                self.co2_mg[i] += co2(vid) * dt
         return self._ncol() > 0
+
+    def energy(self) -> dict[str, list[float]]:
+        """Fuel [mg] and CO2 [mg] per vehicle (head first) accumulated since reset (``emissions=True``), and
+        the emission class SUMO used."""
+        cls = self.ls.vehicletype.getEmissionClass("human") if self.ids else ""
+        return {"fuel_mg": list(self.fuel_mg), "co2_mg": list(self.co2_mg), "emission_class": cls}
 
     def run_floor(self, head_v_next: list[float]) -> int:
         """Benchmark floor: only replay the head and step SUMO (every follower on SUMO's models); returns steps."""

@@ -257,6 +257,9 @@ def run_event(event: Event, scenario: str, controller: Controller, cfg: Config, 
             break
     trace = Trace(np.array(xs), np.array(vs), np.array(as_),
                   np.array(us) if us else np.zeros((0, n)), cfg.sim.dt, state.is_av, state.length)
+    extras: dict[str, Any] = {}
+    if getattr(run.backend, "emissions", False):
+        extras["energy"] = run.backend.energy()
     return RunResult(event.event_id, scenario, controller.name, seed, len(us), run.n_steps, run.collision,
                      run.collision_step, run.collision_pair, run.collision_source, run.n_nonfinite, run.n_clipped,
-                     time.perf_counter() - t0, trace)
+                     time.perf_counter() - t0, trace, extras)
