@@ -78,10 +78,12 @@ def test_lag_never_reverses_and_nan_brakes():
 
 def test_cacc_formula_eqs_3_to_5():
     p = Config().cacc
-    a, e = cacc_acceleration(gap=10.0, v_front=12.0, v_ego=10.0, a_ego=0.5, e_prev=None, p=p, dt=0.1)
-    e_expect = 10.0 - 2.0 - 0.6 * 10.0
+    a, e = cacc_acceleration(gap=8.5, v_front=10.1, v_ego=10.0, a_ego=0.5, e_prev=None, p=p, dt=0.1)
+    e_expect = 8.5 - 2.0 - 0.6 * 10.0
     assert e == pytest.approx(e_expect)
-    assert a == pytest.approx((0.45 * e_expect + 0.25 * (2.0 - 0.6 * 0.5)) / 0.1)
+    assert a == pytest.approx((0.45 * e_expect + 0.25 * (0.1 - 0.6 * 0.5)) / 0.1)
+    big, _ = cacc_acceleration(gap=40.0, v_front=12.0, v_ego=10.0, a_ego=0.0, e_prev=None, p=p, dt=0.1)
+    assert big == 3.0  # bounded to the action set of Eq. (7)
 
 
 @pytest.mark.parametrize("e_dot", ["analytic", "difference"])

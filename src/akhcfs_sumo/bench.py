@@ -71,6 +71,103 @@ def bench_cosim_vs_floor(n_events: int = 40, repeats: int = 5, scenario: str = "
     }
 
 
+PAPER_STEPS_PER_CONTROLLER = 4_157_745
+"""Simulation steps of the paper's evaluation per controller (Section 1)."""
+
+
+def bench_controllers(n_events: int = 6, controllers: tuple[str, ...] = ("cacc", "td3", "hcfs", "akhcfs"),
+                      scenarios: tuple[str, ...] | None = None) -> dict[str, Any]:
+    """Sim-steps/s of each controller in SUMO beside the SUMO-only floor, same events and scenarios, one core.
+
+    Scenarios default to all 15 four-follower ones (so the AV count per step is the paper's mix); the time per
+    step gives the projected wall time of the paper-scale evaluation (4,157,745 steps per controller).
+    """
+    from akhcfs_sumo.config import Config
+    from akhcfs_sumo.controllers import make_controller
+    from akhcfs_sumo.data.events import load_catalogue
+    from akhcfs_sumo.paths import DEFAULT_CATALOGUE
+    from akhcfs_sumo.scenarios import mixed_scenarios
+    from akhcfs_sumo.sim.cosim import SumoPlatoon
+    from akhcfs_sumo.sim.run import head_start_position, run_event
+    from akhcfs_sumo.vehicles.platoon import initial_state
+
+    cfg = Config()
+    scs = list(scenarios or mixed_scenarios(4))
+    events = list(load_catalogue(DEFAULT_CATALOGUE).subset("test"))[:n_events]
+    sumo = SumoPlatoon(cfg)
+    out: dict[str, Any] = {"events": len(events), "scenarios": len(scs)}
+    t0 = time.perf_counter()
+    steps = 0
+    for ev in events:
+        for sc in scs:
+            st = initial_state(float(ev.v[0]), head_start_position(ev, len(sc), cfg), sc, cfg)
+            sumo.reset(st, sc, sumo_models=True)
+            steps += sumo.run_floor(_head_speeds(ev, cfg.sim.dt))
+    floor = steps / (time.perf_counter() - t0)
+    out["sumo_only"] = {"steps_per_s": round(floor), "us_per_step": round(1e6 / floor, 2)}
+    for name in controllers:
+        ctl = make_controller(name, cfg)
+        run_event(events[0], scs[0], ctl, cfg, backend=sumo, max_steps=5)  # compile / warm up
+        t0 = time.perf_counter()
+        steps = 0
+        for ev in events:
+            for sc in scs:
+                steps += run_event(ev, sc, ctl, cfg, backend=sumo).steps
+        sps = steps / (time.perf_counter() - t0)
+        out[name] = {"steps_per_s": round(sps), "us_per_step": round(1e6 / sps, 2),
+                     "ratio_to_sumo_only": round(sps / floor, 3),
+                     "projected_paper_scale_core_h": round(PAPER_STEPS_PER_CONTROLLER / sps / 3600, 3)}
+    sumo.close()
+    core_h = sum(out[c]["projected_paper_scale_core_h"] for c in ("td3", "hcfs", "akhcfs") if c in out)
+    out["projected_td3_hcfs_akhcfs"] = {"core_hours": round(core_h, 3), "wall_h_2_cores_ideal": round(core_h / 2, 3),
+                                        "target_wall_h": 1.0}
+    return out
+
+
+def bench_akhcfs_latency(n_events: int = 4, scenario: str = "HAAA") -> dict[str, Any]:
+    """AK-HCFS decision latency (full 1000-iteration search) on states of real runs, one core: p50 / p99.
+
+    Decisions are timed one by one on recorded platoon states of ``scenario`` runs: all decisions, those that
+    ran the MCTS (N > 0), and the worst-case setting ``mcts_depth: M`` (every search 10 levels deep).
+    """
+    from akhcfs_sumo.config import Config
+    from akhcfs_sumo.controllers import make_controller
+    from akhcfs_sumo.data.events import load_catalogue
+    from akhcfs_sumo.paths import DEFAULT_CATALOGUE
+    from akhcfs_sumo.sim.run import ModelBackend, run_event
+    from akhcfs_sumo.vehicles.platoon import PlatoonState
+
+    cfg = Config()
+    events = list(load_catalogue(DEFAULT_CATALOGUE).subset("test"))[:n_events]
+    out: dict[str, Any] = {"scenario": scenario, "events": len(events), "iterations": 1000}
+    for depth in ("N", "M"):
+        ak = make_controller("akhcfs", cfg, mcts_depth=depth)
+        lat, ns = [], []
+        for ev in events:
+            res = run_event(ev, scenario, ak, cfg, backend=ModelBackend(cfg))
+            tr = res.trace
+            for k in range(res.steps):
+                s = PlatoonState(k, list(tr.x[k]), list(tr.v[k]), list(tr.a[k]), tr.is_av, tr.length, tr.dt)
+                for i in (j for j, f in enumerate(tr.is_av) if f):
+                    t0 = time.perf_counter()
+                    o = ak.decide(s, i)
+                    lat.append(time.perf_counter() - t0)
+                    ns.append(o[1])
+        la, na = np.array(lat) * 1e3, np.array(ns)
+        m = na > 0
+        key = "default_depth_N" if depth == "N" else "worst_case_depth_M"
+        out[key] = {
+            "decisions": len(la), "mcts_share": round(float(m.mean()), 3),
+            "p50_ms": round(float(np.percentile(la, 50)), 4), "p99_ms": round(float(np.percentile(la, 99)), 4),
+            "max_ms": round(float(la.max()), 4),
+            "mcts_p50_ms": round(float(np.percentile(la[m], 50)), 4) if m.any() else None,
+            "mcts_p99_ms": round(float(np.percentile(la[m], 99)), 4) if m.any() else None,
+            "N_histogram": np.bincount(na.astype(int), minlength=11).tolist(),
+        }
+    out["target_p99_ms"] = 2.0
+    return out
+
+
 def render_markdown(res: dict[str, Any]) -> str:
     """Readable table of the benchmark results."""
     m = res["machine"]
@@ -92,6 +189,37 @@ def render_markdown(res: dict[str, Any]) -> str:
         "Eq. (22), reads the whole platoon back, checks gaps and records the trace; the floor only replays the "
         "head (humans on SUMO's IDM, AVs on SUMO's own CACC model). Both include SUMO reload and insertion.",
     ]
+    if "controllers" in res:
+        c = res["controllers"]
+        lines += ["", f"## Controllers in the co-simulation ({c['events']} test events x {c['scenarios']} "
+                      "four-follower scenarios, one core)", "",
+                  "| controller | steps/s | us/step | ratio to SUMO-only | paper-scale (4,157,745 steps) [core-h] |",
+                  "|---|---|---|---|---|",
+                  f"| SUMO-only floor | {c['sumo_only']['steps_per_s']:,} | {c['sumo_only']['us_per_step']} | 1 | |"]
+        for k in ("cacc", "td3", "hcfs", "akhcfs"):
+            if k in c:
+                r = c[k]
+                lines.append(f"| {k} | {r['steps_per_s']:,} | {r['us_per_step']} | {r['ratio_to_sumo_only']} | "
+                             f"{r['projected_paper_scale_core_h']} |")
+        p = c["projected_td3_hcfs_akhcfs"]
+        lines += ["", f"Projected paper-scale evaluation of TD3 + HCFS + AK-HCFS: {p['core_hours']} core-hours, "
+                      f"{p['wall_h_2_cores_ideal']} h on this 2-core machine at ideal parallel efficiency "
+                      f"(target < {p['target_wall_h']} h; the measured efficiency is in the sweep section)."]
+    if "akhcfs_latency" in res:
+        a = res["akhcfs_latency"]
+        lines += ["", f"## AK-HCFS decision latency (full {a['iterations']}-iteration MCTS, one core, "
+                      f"{a['scenario']}, {a['events']} test events)", "",
+                  "| setting | decisions | share with MCTS | p50 [ms] | p99 [ms] | max [ms] | MCTS-only p50 | "
+                  "MCTS-only p99 |", "|---|---|---|---|---|---|---|---|"]
+        for k in ("default_depth_N", "worst_case_depth_M"):
+            r = a[k]
+            lines.append(f"| {k} | {r['decisions']} | {r['mcts_share']} | {r['p50_ms']} | {r['p99_ms']} | "
+                         f"{r['max_ms']} | {r['mcts_p50_ms']} | {r['mcts_p99_ms']} |")
+        lines += ["", f"Target p99 <= {a['target_p99_ms']} ms. N histogram (default): "
+                      f"{a['default_depth_N']['N_histogram']} (N = 0: TD3 alone, no search)."]
+    for key in ("td3_vs_sb3", "sweep"):
+        if key in res:
+            lines += ["", f"## {key}", "", "```", json.dumps(res[key], indent=1)[:4000], "```"]
     return "\n".join(lines) + "\n"
 
 
@@ -103,6 +231,8 @@ def main(quick: bool = False, out_dir: Path | str = "benchmarks") -> int:
     res: dict[str, Any] = {"date": now_iso(), "machine": machine(), "code_version": code_version(),
                            "versions": versions(), "quick": quick}
     res["cosim_vs_floor"] = bench_cosim_vs_floor(n_events=8 if quick else 40, repeats=2 if quick else 5)
+    res["controllers"] = bench_controllers(n_events=1 if quick else 6)
+    res["akhcfs_latency"] = bench_akhcfs_latency(n_events=1 if quick else 4)
     write_atomic(out / "results.json", json.dumps(res, indent=2) + "\n")
     write_atomic(out / "RESULTS.md", render_markdown(res))
     print(render_markdown(res))

@@ -123,6 +123,8 @@ class Trainer:
         self.ep_returns: list[float] = []
         self.log: list[dict[str, Any]] = []
         self.wall_s = 0.0
+        self.best: dict[str, Any] | None = None
+        """best held-back evaluation so far: fewest collisions, then highest return (its actor is best_policy.pt)"""
         self._backend: Any = None
         self.hparams = {"train": {k: v for k, v in tcfg.__dict__.items() if k != "td3"}, "td3": td3.to_dict(),
                         "config": cfg.to_dict()}
@@ -174,7 +176,8 @@ class Trainer:
                   "n_clipped": self.run.n_clipped}
         return {"format": "akhcfs_sumo.trainer", "version": 1, "rng": self.rng.bit_generator.state,
                 "episodes": self.episodes, "ep_returns": self.ep_returns, "log": self.log, "episode": ep,
-                "env_steps": self.agent.env_steps, "wall_s": self.wall_s, "hparams_hash": config_hash(self.hparams)}
+                "env_steps": self.agent.env_steps, "wall_s": self.wall_s, "best": self.best,
+                "hparams_hash": config_hash(self.hparams)}
 
     def save(self) -> None:
         """Write checkpoint.pt (agent) then trainer_state.json (both atomic; cross-checked on resume)."""
@@ -200,6 +203,7 @@ class Trainer:
                                   f"({s['env_steps']} steps) disagree (interrupted while saving?)")
         self.rng.bit_generator.state = s["rng"]
         self.episodes, self.ep_returns, self.log, self.wall_s = s["episodes"], s["ep_returns"], s["log"], s["wall_s"]
+        self.best = s.get("best")
         ep = s["episode"]
         self.run = None
         if ep is not None:
@@ -265,6 +269,10 @@ class Trainer:
                "train_return": float(np.mean(recent)) if recent else math.nan, **ev,
                **{k: float(v) for k, v in losses.items()}, "steps_per_s": sps, "wall_s": self.wall_s}
         self.log.append(row)
+        if ev and (self.best is None or (row["eval_collisions"], -row["eval_mean_return"])
+                   < (self.best["eval_collisions"], -self.best["eval_mean_return"])):
+            self.best = {k: row[k] for k in ("env_steps", "eval_collisions", "eval_mean_return")}
+            export_policy(self, self.out / "best_policy.pt")
         if writer is not None:
             for k, v in row.items():
                 if k != "env_steps" and isinstance(v, float) and math.isfinite(v):
@@ -285,8 +293,9 @@ class Trainer:
         write_atomic(self.out / "train.json", json.dumps(self.record(), indent=2, default=str) + "\n")
 
     def record(self) -> dict[str, Any]:
-        """The training record: hyperparameters, seed, data/code versions, steps, wall time, last evaluation."""
-        return {"hyperparameters": self.hparams, "seed": self.tcfg.seed, "data_version": self.data_version,
+        """The training record: hyperparameters, seed, data/code versions, steps, wall time, evaluations."""
+        return {"best_eval": self.best, "hyperparameters": self.hparams, "seed": self.tcfg.seed,
+                "data_version": self.data_version,
                 "code_version": code_version(), "versions": versions(), "env_steps": self.agent.env_steps,
                 "critic_updates": self.agent.critic_updates, "actor_updates": self.agent.actor_updates,
                 "episodes": self.episodes, "wall_s": round(self.wall_s, 2), "finished": now_iso(),
@@ -334,7 +343,7 @@ def plot_learning_curve(log: list[dict[str, Any]], path: Path) -> None:
 
 
 def export_policy(trainer: Trainer, path: Path) -> Path:
-    """Write the trained actor as a small policy file for the ``td3`` controller."""
+    """Write the current actor as a small policy file for the ``td3`` controller."""
     from akhcfs_sumo.controllers.td3 import save_policy
 
     actor = trainer.agent.export_actor_numpy()

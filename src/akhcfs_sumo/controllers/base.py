@@ -69,4 +69,4 @@ def make_controller(name: str, cfg: Config, **options: Any) -> Controller:
 
 def _load_builtin() -> None:
     """Import the built-in controllers so they register themselves."""
-    from akhcfs_sumo.controllers import cacc, hcfs, td3  # noqa: F401
+    from akhcfs_sumo.controllers import akhcfs, cacc, hcfs, td3  # noqa: F401

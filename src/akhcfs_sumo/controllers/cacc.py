@@ -16,7 +16,7 @@ from akhcfs_sumo.vehicles.platoon import PlatoonState
 
 
 def cacc_acceleration(gap: float, v_front: float, v_ego: float, a_ego: float, e_prev: float | None,
-                      p: CACCConfig, dt: float) -> tuple[float, float]:
+                      p: CACCConfig, dt: float, a_bound: float = 3.0) -> tuple[float, float]:
     """CACC command from the ego's gap, speeds and acceleration.
 
     Args:
@@ -27,6 +27,7 @@ def cacc_acceleration(gap: float, v_front: float, v_ego: float, a_ego: float, e_
         e_prev: spacing error of the previous step (``e_dot="difference"`` only; None at the first step).
         p: CACC parameters.
         dt: step length [s].
+        a_bound: the CACC output is an action of Eq. (7), so it is bounded to [-a_bound, a_bound] (R24).
 
     Returns:
         (a_CACC [m/s^2], e_k [m]).
@@ -38,7 +39,8 @@ def cacc_acceleration(gap: float, v_front: float, v_ego: float, a_ego: float, e_
     else:
         e_dot = (e - e_prev) / dt
     v_ref = v_ego + p.kp * e + p.kd * e_dot  # Eq. (4)
-    return (v_ref - v_ego) / dt, e  # Eq. (3)
+    a = (v_ref - v_ego) / dt  # Eq. (3)
+    return (-a_bound if a < -a_bound else (a_bound if a > a_bound else a)), e
 
 
 @register("cacc")
@@ -50,18 +52,20 @@ class CACCController(Controller):
     def __init__(self, cfg: Config) -> None:
         self.p = cfg.cacc
         self.dt = cfg.sim.dt
+        self.a_bound = cfg.av.a_bound
         self._e_prev: dict[int, float] = {}
 
     def reset(self, scenario: str, cfg: Config, seed: int = 0) -> None:
         """Forget the previous spacing errors."""
         self.p = cfg.cacc
         self.dt = cfg.sim.dt
+        self.a_bound = cfg.av.a_bound
         self._e_prev.clear()
 
     def act(self, state: PlatoonState, ego: int) -> float:
         """CACC acceleration of ``ego`` [m/s^2]."""
         a, e = cacc_acceleration(state.x[ego - 1] - state.length - state.x[ego], state.v[ego - 1],
-                                 state.v[ego], state.a[ego], self._e_prev.get(ego), self.p, self.dt)
+                                 state.v[ego], state.a[ego], self._e_prev.get(ego), self.p, self.dt, self.a_bound)
         if self.p.e_dot == "difference":
             self._e_prev[ego] = e
         return a
@@ -69,7 +73,7 @@ class CACCController(Controller):
     def act_stateless(self, state: PlatoonState, ego: int) -> float:
         """CACC acceleration without touching the per-AV memory (for lookahead rollouts)."""
         return cacc_acceleration(state.x[ego - 1] - state.length - state.x[ego], state.v[ego - 1],
-                                 state.v[ego], state.a[ego], self._e_prev.get(ego), self.p, self.dt)[0]
+                                 state.v[ego], state.a[ego], self._e_prev.get(ego), self.p, self.dt, self.a_bound)[0]
 
     def describe(self) -> dict[str, object]:
         """CACC gains."""

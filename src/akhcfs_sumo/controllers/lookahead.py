@@ -41,8 +41,8 @@ class Lookahead:
     def rollout(self, state: PlatoonState, ego: int, policy: Policy, horizon: int, gamma: float) -> list[float]:
         """Cumulative discounted ego rewards ``R_t = sum_{j<=t} gamma^(j-1) r_j`` for t = 1..horizon (Eq. 17).
 
-        The ego follows ``policy`` at every rollout step; the sequence stops early at a collision (the rest of
-        the sums then carry a large penalty: the contact reward of Eq. 11 for each remaining step).
+        The ego follows ``policy`` at every rollout step; a predicted contact does not stop the rollout (each step
+        in contact carries the contact reward of Eq. 11), as in the compiled kernel of AK-HCFS.
         """
         s = state.copy()
         speeds = self.head.speeds(s, horizon)
@@ -59,6 +59,4 @@ class Lookahead:
             acc += disc * step_reward(s, ego, a_prev, cfg.reward, cfg.av.a_bound)
             disc *= gamma
             out.append(acc)
-            if s.gap(ego) <= cfg.sim.collision_gap:
-                break
         return out

@@ -228,8 +228,10 @@ class SumoPlatoon:
         return self._ncol() > 0
 
     def energy(self) -> dict[str, list[float]]:
-        """Fuel [mg] and CO2 [mg] per vehicle (head first) accumulated since reset (``emissions=True``), and
-        the emission class SUMO used."""
+        """Fuel [mg] and CO2 [mg] per vehicle (head first) accumulated since reset, and SUMO's emission class.
+
+        Only filled with ``emissions=True``.
+        """
         cls = self.ls.vehicletype.getEmissionClass("human") if self.ids else ""
         return {"fuel_mg": list(self.fuel_mg), "co2_mg": list(self.co2_mg), "emission_class": cls}
 

@@ -260,6 +260,8 @@ def run_event(event: Event, scenario: str, controller: Controller, cfg: Config, 
     extras: dict[str, Any] = {}
     if getattr(run.backend, "emissions", False):
         extras["energy"] = run.backend.energy()
+    if getattr(controller, "decisions", None):
+        extras["decisions"] = list(controller.decisions)
     return RunResult(event.event_id, scenario, controller.name, seed, len(us), run.n_steps, run.collision,
                      run.collision_step, run.collision_pair, run.collision_source, run.n_nonfinite, run.n_clipped,
                      time.perf_counter() - t0, trace, extras)

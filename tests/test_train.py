@@ -1,0 +1,140 @@
+"""Training pipeline: seeded determinism, exact resume, the gymnasium environment, bad hyperparameters."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+import pytest
+
+from akhcfs_sumo.agents.td3 import TD3Config
+from akhcfs_sumo.cli import main
+from akhcfs_sumo.config import Config
+from akhcfs_sumo.data.events import Catalogue
+from akhcfs_sumo.train import TrainConfig, Trainer
+
+SMALL = dict(total_steps=1200, eval_every=600, eval_events=2, checkpoint_every=600, holdout_fraction=0.2,
+             td3=TD3Config(start_steps=300, update_after=200, update_every=25, batch_size=32, buffer_size=2000))
+
+
+def small_catalogue(catalogue) -> Catalogue:
+    train = [e for e in catalogue.subset("train")][:12]
+    return Catalogue(train, {e.event_id: "train" for e in train})
+
+
+def weights(tr: Trainer) -> list[np.ndarray]:
+    """Every tensor of the agent's state (networks, targets, optimisers, buffer), flattened in a fixed order."""
+    import torch
+
+    out: list[np.ndarray] = []
+
+    def walk(o):
+        if isinstance(o, torch.Tensor):
+            out.append(o.detach().cpu().numpy().copy())
+        elif isinstance(o, np.ndarray):
+            out.append(o.copy())
+        elif isinstance(o, dict):
+            for k in sorted(o, key=str):
+                if k != "rng":
+                    walk(o[k])
+        elif isinstance(o, (list, tuple)):
+            for v in o:
+                walk(v)
+
+    walk(tr.agent.state_dict())
+    return out
+
+
+def test_seeded_training_is_bit_identical(catalogue, tmp_path: Path):
+    cat = small_catalogue(catalogue)
+    runs = []
+    for name in ("a", "b"):
+        tr = Trainer(TrainConfig(**SMALL), Config(), cat, tmp_path / name, progress=False)
+        tr.train()
+        runs.append(weights(tr))
+    for w1, w2 in zip(*runs, strict=True):
+        np.testing.assert_array_equal(w1, w2)
+    tr = Trainer(TrainConfig(**{**SMALL, "seed": 1}), Config(), cat, tmp_path / "c", progress=False)
+    tr.train()
+    assert any(not np.array_equal(a, b) for a, b in zip(runs[0], weights(tr), strict=True))
+
+
+def test_resume_continues_exactly(catalogue, tmp_path: Path):
+    cat = small_catalogue(catalogue)
+    full = Trainer(TrainConfig(**SMALL), Config(), cat, tmp_path / "full", progress=False)
+    full.train()
+    half = Trainer(TrainConfig(**SMALL), Config(), cat, tmp_path / "half", progress=False)
+    half.train(until=SMALL["total_steps"] // 2 + 7)  # stops mid-episode
+    assert half.run is not None
+    resumed = Trainer(TrainConfig(**SMALL), Config(), cat, tmp_path / "half", progress=False)
+    resumed.resume()
+    assert resumed.agent.env_steps == half.agent.env_steps and resumed.run.state.x == half.run.state.x
+    resumed.train()
+    assert resumed.agent.env_steps == full.agent.env_steps
+    for w1, w2 in zip(weights(full), weights(resumed), strict=True):
+        np.testing.assert_array_equal(w1, w2)
+    for f in ("train_log.csv", "learning_curve.png", "train.json", "checkpoint.pt", "best_policy.pt"):
+        assert (tmp_path / "full" / f).is_file()
+
+
+def test_resume_refuses_other_hyperparameters(catalogue, tmp_path: Path):
+    from akhcfs_sumo.errors import CheckpointError
+
+    cat = small_catalogue(catalogue)
+    tr = Trainer(TrainConfig(**SMALL), Config(), cat, tmp_path / "t", progress=False)
+    tr.train(until=300)
+    other = Trainer(TrainConfig(**{**SMALL, "td3": TD3Config(batch_size=64)}), Config(), cat, tmp_path / "t",
+                    progress=False)
+    with pytest.raises(CheckpointError, match="other hyperparameters"):
+        other.resume()
+
+
+def test_gymnasium_env_passes_check_env(catalogue):
+    from gymnasium.utils.env_checker import check_env
+
+    import akhcfs_sumo.envs  # noqa: F401  (registers)
+
+    env = gymnasium.make("akhcfs/CarFollowing-v0", events=list(catalogue.subset("train"))[:5])
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, info = env.reset(seed=3)
+    assert obs.shape == (5,) and info["scenario"] in {"HHA", "HAH", "HAA", "AHH", "AHA", "AAH", "AAA"}
+    # braking hard at every step ends the episode by a collision (terminated) or the event's end (truncated)
+    total, n = 0.0, 0
+    while True:
+        obs, r, term, trunc, info = env.step(np.array([-3.0], dtype=np.float32))
+        total += r
+        n += 1
+        if term or trunc:
+            break
+    assert term != trunc and n <= env.unwrapped.run.n_steps
+    obs2, _ = env.reset(seed=3)
+    np.testing.assert_array_equal(env.reset(seed=3)[0], obs2)
+
+
+def test_env_reward_matches_experiment_metric(catalogue, cfg):
+    """The env's episode return for an ego driven by CACC equals the metric the experiment reports."""
+    from akhcfs_sumo.controllers.cacc import CACCController
+    from akhcfs_sumo.envs.car_following import CarFollowingEnv
+    from akhcfs_sumo.metrics import follower_metrics
+    from akhcfs_sumo.sim.run import ModelBackend, run_event
+
+    ev = next(iter(catalogue.subset("train")))
+    env = CarFollowingEnv(events=[ev], scenarios=["HAA"], ego="first")
+    env.reset(seed=0)
+    cacc = CACCController(cfg)
+    total = 0.0
+    while True:
+        _, r, term, trunc, _ = env.step(np.array([cacc.act(env.run.state, env.ego)]))
+        total += r
+        if term or trunc:
+            break
+    res = run_event(ev, "HAA", CACCController(cfg), cfg, backend=ModelBackend(cfg))
+    assert total == pytest.approx(follower_metrics(res, cfg)[1]["episode_reward"], rel=1e-9)
+
+
+def test_cli_train_bad_hyperparameter_exit_2(tmp_path, capsys):
+    code = main(["train", "--out", str(tmp_path / "t"), "--train-set", "td3.polcy_delay=3", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and "polcy_delay" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "t").exists()
