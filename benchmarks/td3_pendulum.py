@@ -77,15 +77,23 @@ def worker_learn(cfg_dict: dict[str, Any], steps: int, eval_every: int, eval_epi
             "critic_updates": agent.critic_updates, "actor_updates": agent.actor_updates}
 
 
-def worker_speed_ours(cfg_dict: dict[str, Any], steps: int) -> dict[str, Any]:
-    """Env steps per second of this package's TD3 (updates included, no evaluation)."""
+def _make_env(env_id: str):
+    """A gymnasium env by id; the project's car-following env registers on import."""
     import gymnasium as gym
+
+    if env_id.startswith("akhcfs/"):
+        import akhcfs_sumo.envs  # noqa: F401
+    return gym.make(env_id)
+
+
+def worker_speed_ours(cfg_dict: dict[str, Any], steps: int, env_id: str = "Pendulum-v1") -> dict[str, Any]:
+    """Env steps per second of this package's TD3 (updates included, no evaluation)."""
 
     from akhcfs_sumo.agents import TD3Agent, TD3Config, train_on_env
 
     _single_thread()
     cfg = TD3Config.from_dict(cfg_dict)
-    env = gym.make("Pendulum-v1")
+    env = _make_env(env_id)
     space = env.action_space
     agent = TD3Agent(env.observation_space.shape[0], space.shape[0], space.low, space.high, cfg)
     t0 = time.perf_counter()
@@ -95,9 +103,9 @@ def worker_speed_ours(cfg_dict: dict[str, Any], steps: int) -> dict[str, Any]:
             "gradient_steps": agent.critic_updates}
 
 
-def worker_speed_sb3(cfg_dict: dict[str, Any], steps: int, flush_denormal: bool) -> dict[str, Any]:
+def worker_speed_sb3(cfg_dict: dict[str, Any], steps: int, flush_denormal: bool,
+                     env_id: str = "Pendulum-v1") -> dict[str, Any]:
     """Env steps per second of Stable-Baselines3's TD3 with the same hyperparameters, one thread."""
-    import gymnasium as gym
     import numpy as np
     import torch
     from stable_baselines3 import TD3
@@ -112,7 +120,7 @@ def worker_speed_sb3(cfg_dict: dict[str, Any], steps: int, flush_denormal: bool)
         raise SystemExit("SB3 has one activation and one learning rate for actor and critic")
     if cfg.start_steps != cfg.update_after:
         raise SystemExit("SB3's learning_starts is both the random warm-up and the first update")
-    env = gym.make("Pendulum-v1")
+    env = _make_env(env_id)
     half = (env.action_space.high - env.action_space.low) / 2.0
     act_fn = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[cfg.actor_activation]
     model = TD3("MlpPolicy", env, learning_rate=cfg.actor_lr, buffer_size=cfg.buffer_size,
@@ -185,7 +193,7 @@ def learning(preset: str, steps: int, seeds: list[int], jobs: int, eval_every: i
             "total_wall_time_s": time.perf_counter() - t0, "runs": runs}
 
 
-def compare(steps: int, repeats: int, names: list[str]) -> dict[str, Any]:
+def compare(steps: int, repeats: int, names: list[str], env_id: str = "Pendulum-v1") -> dict[str, Any]:
     """Ours vs SB3 steps/s, alternating runs, ``repeats`` each; medians and their ratio."""
     out: dict[str, Any] = {}
     for name in names:
@@ -193,16 +201,16 @@ def compare(steps: int, repeats: int, names: list[str]) -> dict[str, Any]:
         ours, sb3, sb3_nofd = [], [], []
         grad_steps = {}
         for _ in range(repeats):
-            r = run_worker("speed_ours", cfg_dict=cfg, steps=steps)
+            r = run_worker("speed_ours", cfg_dict=cfg, steps=steps, env_id=env_id)
             ours.append(r["steps_per_second"])
             grad_steps["ours"] = r["gradient_steps"]
-            r = run_worker("speed_sb3", cfg_dict=cfg, steps=steps, flush_denormal=True)
+            r = run_worker("speed_sb3", cfg_dict=cfg, steps=steps, flush_denormal=True, env_id=env_id)
             sb3.append(r["steps_per_second"])
             grad_steps["sb3"] = r["gradient_steps"]
-            sb3_nofd.append(run_worker("speed_sb3", cfg_dict=cfg, steps=steps,
-                                       flush_denormal=False)["steps_per_second"])
+            sb3_nofd.append(run_worker("speed_sb3", cfg_dict=cfg, steps=steps, flush_denormal=False,
+                                       env_id=env_id)["steps_per_second"])
         m_ours, m_sb3, m_nofd = statistics.median(ours), statistics.median(sb3), statistics.median(sb3_nofd)
-        out[name] = {"settings": {k: v for k, v in cfg.items() if k != "seed"}, "steps": steps,
+        out[name] = {"env": env_id, "settings": {k: v for k, v in cfg.items() if k != "seed"}, "steps": steps,
                      "repeats": repeats, "gradient_steps": grad_steps, "ours_steps_per_second": ours,
                      "sb3_steps_per_second": sb3,
                      "sb3_default_denormals_steps_per_second": sb3_nofd, "ours_median": m_ours,
@@ -256,6 +264,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--smoke", action="store_true", help="one ~1500-step run of the paper preset, seconds")
     p.add_argument("--compare-sb3", action="store_true", help="throughput against SB3 instead of learning")
     p.add_argument("--compare-steps", type=int, default=5000)
+    p.add_argument("--env", default="Pendulum-v1",
+                   help="gymnasium env of the SB3 comparison (e.g. akhcfs/CarFollowing-v0)")
     p.add_argument("--compare-repeats", type=int, default=2)
     p.add_argument("--compare-configs", default=",".join(COMPARE), help=f"subset of {list(COMPARE)}")
     p.add_argument("--_worker", help=argparse.SUPPRESS)
@@ -273,9 +283,10 @@ def main(argv: list[str] | None = None) -> int:
             write(a.out, {"smoke": r})
         return 0
     if a.compare_sb3:
-        print("throughput vs Stable-Baselines3 TD3 (Pendulum-v1, one thread each):")
-        sections["sb3_comparison"] = compare(a.compare_steps, a.compare_repeats,
-                                             [c for c in a.compare_configs.split(",") if c])
+        print(f"throughput vs Stable-Baselines3 TD3 ({a.env}, one thread each):")
+        key = "sb3_comparison" if a.env == "Pendulum-v1" else f"sb3_comparison_{a.env.replace('/', '_')}"
+        sections[key] = compare(a.compare_steps, a.compare_repeats,
+                                [c for c in a.compare_configs.split(",") if c], a.env)
     else:
         seeds = [int(s) for s in a.seeds.split(",") if s.strip()]
         for preset in (list(PRESETS) if a.preset == "both" else [a.preset]):

@@ -128,3 +128,35 @@ def test_bad_inputs_one_line_exit_2_nothing_written(tmp_path, capsys):
 
         assert re.search(pattern, lines[0], re.I), (name, lines[0])
         assert not out.exists() or not any(out.rglob("*")), (name, list(out.rglob("*")))
+
+
+def test_bad_policy_file_exit_2_nothing_written(tmp_path, capsys, monkeypatch):
+    from akhcfs_sumo.controllers.td3 import DEFAULT_POLICY
+
+    cases = {}
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(b"\x80\x02garbage" * 10)
+    cases["corrupt"] = (corrupt, "not a readable")
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(DEFAULT_POLICY.read_bytes()[:300])
+    cases["truncated"] = (truncated, "not a readable")
+    renamed = tmp_path / "notes.pt"
+    renamed.write_text("plain text renamed to .pt")
+    cases["text renamed .pt"] = (renamed, "not a readable")
+    from akhcfs_sumo.agents.td3 import TD3Agent, TD3Config
+    from akhcfs_sumo.controllers.td3 import save_policy
+
+    actor = TD3Agent(5, 1, -3.0, 3.0, TD3Config(actor_hidden=(64, 64))).export_actor_numpy()
+    other = save_policy(tmp_path / "other.pt", list(actor.weights), list(actor.biases), "tanh", -3.0, 3.0, {})
+    cases["other network size"] = (other, r"hidden layers \[64, 64\].*expects \[32, 16\]")
+    for name, (path, pattern) in cases.items():
+        for controller in ("td3", "akhcfs"):
+            monkeypatch.setenv("AKHCFS_TD3_POLICY", str(path))
+            out = tmp_path / f"o_{controller}_{name.replace(' ', '_')}"
+            code, _, err = run_cli(["experiment", "--controller", controller, "--events", "1", "--out", str(out),
+                                    "--no-progress"], capsys)
+            import re
+
+            assert code == 2, (name, controller, err)
+            assert str(path) in err and re.search(pattern, err), (name, err)
+            assert not out.exists() or not any(out.rglob("*.csv")), name

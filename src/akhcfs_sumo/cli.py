@@ -87,7 +87,15 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     spec = ExperimentSpec(controller, tuple(scenarios), tuple(events), args.seed or 0, out, cat.data_version,
                           args.data or str(DEFAULT_CATALOGUE.relative_to(DEFAULT_CATALOGUE.parents[1])),
                           args.split)
-    df = run_experiment(spec, cfg, progress=not args.no_progress)
+    options = {}
+    for text in args.controller_set:
+        from akhcfs_sumo.config import parse_override
+
+        keys, value = parse_override(text)
+        if len(keys) != 1:
+            raise ConfigError(f"--controller-set {text!r}: expected KEY=VALUE with a plain key")
+        options[keys[0]] = tuple(value) if isinstance(value, list) else value
+    df = run_experiment(spec, cfg, controller_options=options, progress=not args.no_progress)
     tab = summary_table(df)
     n_runs = df.drop_duplicates(["scenario", "event_id"]).shape[0]
     print(f"\n{controller}: {n_runs} runs in {', '.join(scenarios)}; "
@@ -244,6 +252,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--event-id", action="append", default=None, metavar="ID", help="run only this event (repeat)")
     e.add_argument("--name", default=None, help="results folder name (default <controller>_<scenario>)")
     e.add_argument("--out", default=None, help="results folder (default experiments/results/<name>)")
+    e.add_argument("--controller-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="controller option, e.g. --controller-set horizon=20 for akhcfs (repeatable)")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_common(e)
     e.set_defaults(func=cmd_experiment)

@@ -54,6 +54,9 @@ class TrainConfig:
     """write a checkpoint every this many transitions [steps]"""
     backend: str = "model"
     """platoon stepping: 'model' (exact platoon model) or 'sumo' (libsumo)"""
+    collision_penalty: str = "none"
+    """terminal reward added at a collision: 'contact_forever' = gamma/(1-gamma) x the contact safety reward
+    log(ttc_floor/2.7) (the value of staying in contact), or 'none' (the paper's reward only); R25"""
     seed: int = 0
     """seed of the trainer (event/scenario sampling, held-back split) and of the agent"""
     td3: TD3Config = field(default_factory=TD3Config)
@@ -114,7 +117,13 @@ class Trainer:
         self.scenarios = mixed_scenarios(tcfg.n_followers)
         self.data_version = data_version or catalogue.data_version
         self.progress = progress
+        if tcfg.collision_penalty not in ("contact_forever", "none"):
+            raise ConfigError(f"config key 'collision_penalty': 'contact_forever' or 'none', got "
+                              f"{tcfg.collision_penalty!r}")
         td3 = TD3Config.from_dict({**tcfg.td3.to_dict(), "seed": tcfg.seed})
+        g, rc = td3.gamma, cfg.reward
+        self.terminal_penalty = (g / (1.0 - g) * math.log(rc.ttc_floor / rc.ttc_threshold)
+                                 if tcfg.collision_penalty == "contact_forever" and g < 1.0 else 0.0)
         self.agent = TD3Agent(5, 1, -cfg.av.a_bound, cfg.av.a_bound, td3)
         self.rng = np.random.default_rng(tcfg.seed)
         self.episodes = 0
@@ -159,6 +168,8 @@ class Trainer:
         for j, i in enumerate(avs):
             r = step_reward(st, i, a_prev[j], self.cfg.reward, self.cfg.av.a_bound)
             self.ep_return += r / len(avs)
+            if hit:  # the episode ends in contact: without this, ending early would beat negative rewards
+                r += self.terminal_penalty
             agent.observe(np.array(obs[j]), acts[j:j + 1], r, np.array(normalised_observation(st, i)), hit)
             agent.maybe_update()
         if run.done:

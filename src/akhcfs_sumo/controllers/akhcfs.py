@@ -26,7 +26,7 @@ from numba import njit
 from akhcfs_sumo.config import Config, from_dict, read_yaml
 from akhcfs_sumo.controllers import fastmodel as fm
 from akhcfs_sumo.controllers.base import Controller, register
-from akhcfs_sumo.controllers.td3 import DEFAULT_POLICY, Policy
+from akhcfs_sumo.controllers.td3 import Policy, configured_actor_hidden, default_policy_path
 from akhcfs_sumo.errors import ConfigError
 from akhcfs_sumo.paths import CONTROLLERS_DIR
 from akhcfs_sumo.vehicles.platoon import PlatoonState
@@ -151,7 +151,7 @@ class AKHCFSController(Controller):
             raise ConfigError("config key 'cacc.e_dot': AK-HCFS's compiled lookahead supports 'analytic' only")
         self.cfg = cfg
         self.p = load_akhcfs_config(config_path, overrides)
-        self.policy = Policy(policy_path or DEFAULT_POLICY)
+        self.policy = Policy(policy_path or default_policy_path(), configured_actor_hidden())
         if len(self.policy.weights) != 3:
             raise ConfigError(f"AK-HCFS needs an actor with two hidden layers, {self.policy.path} has "
                               f"{len(self.policy.weights) - 1}")

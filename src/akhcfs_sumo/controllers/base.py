@@ -64,7 +64,12 @@ def make_controller(name: str, cfg: Config, **options: Any) -> Controller:
     key = name.strip().lower()
     if key not in _REGISTRY:
         raise ConfigError(f"unknown controller {name!r}; available: {', '.join(sorted(_REGISTRY))}")
-    return _REGISTRY[key](cfg, **options)
+    try:
+        return _REGISTRY[key](cfg, **options)
+    except TypeError as exc:
+        if not options:
+            raise
+        raise ConfigError(f"controller {key!r}: unsupported option(s) {sorted(options)} ({exc})") from None
 
 
 def _load_builtin() -> None:

@@ -58,6 +58,22 @@ def save_policy(path: str | Path, weights: list[np.ndarray], biases: list[np.nda
     return p
 
 
+def default_policy_path() -> Path:
+    """The policy the td3/hcfs/akhcfs controllers load: ``AKHCFS_TD3_POLICY`` if set, else the shipped one."""
+    return Path(os.environ.get("AKHCFS_TD3_POLICY", DEFAULT_POLICY))
+
+
+def configured_actor_hidden() -> tuple[int, ...] | None:
+    """The actor size the training configuration declares (controllers/td3.yaml ``train.td3.actor_hidden``)."""
+    from akhcfs_sumo.config import read_yaml
+
+    p = CONTROLLERS_DIR / "td3.yaml"
+    if not p.is_file():
+        return None
+    h = (read_yaml(p).get("train") or {}).get("td3", {}).get("actor_hidden")
+    return tuple(int(v) for v in h) if isinstance(h, list) else None
+
+
 class Policy:
     """A loaded actor: weights (in, out), biases, activation, bounds and training metadata."""
 
@@ -124,8 +140,8 @@ class TD3Controller(Controller):
     def __init__(self, cfg: Config, policy_path: str | Path | None = None,
                  expect_hidden: tuple[int, ...] | None = None) -> None:
         self.cfg = cfg
-        path = Path(policy_path or os.environ.get("AKHCFS_TD3_POLICY", DEFAULT_POLICY))
-        self.policy = Policy(path, expect_hidden)
+        path = Path(policy_path) if policy_path else default_policy_path()
+        self.policy = Policy(path, expect_hidden if expect_hidden is not None else configured_actor_hidden())
 
     def act(self, state: PlatoonState, ego: int) -> float:
         """The actor's deterministic action for the ego's Eq. (6) state [m/s^2]."""
