@@ -142,12 +142,29 @@ class SumoPlatoon:
                     raise SumoError("sumo-gui needs a display: set DISPLAY or run under Xvfb (xvfb-run)")
                 ls.start(args)
                 _started, _gui_started = True, self.gui
+            if self.gui:
+                self._wait_for_gui_load()
         except SumoError:
             raise
         except Exception as exc:
             _started = False
             raise SumoError(f"SUMO failed to start: {exc}") from None
         self._apply_types()
+
+    def _wait_for_gui_load(self, timeout_s: float = 60.0) -> None:
+        """sumo-gui loads the network and routes in a thread: wait until they are there."""
+        import time
+
+        ls = self.ls
+        t_end = time.monotonic() + timeout_s
+        while time.monotonic() < t_end:
+            try:
+                if ls.lane.getIDCount() > 0 and ROUTE_ID in ls.route.getIDList():
+                    return
+            except Exception:  # not constructed yet
+                pass
+            time.sleep(0.05)
+        raise SumoError(f"sumo-gui did not finish loading the network within {timeout_s:.0f} s")
 
     def _apply_types(self) -> None:
         """Write the config's vehicle parameters into SUMO's vTypes (so config overrides reach SUMO)."""
@@ -172,8 +189,6 @@ class SumoPlatoon:
         kinds = ["head", *scenario]
         types = dict(TYPE_OF, A="av_sumo") if sumo_models else TYPE_OF
         try:
-            if ROUTE_ID not in ls.route.getIDList():  # sumo-gui may not have read the route file yet
-                ls.route.add(ROUTE_ID, ["road"])
             for vid, kind, x, v in zip(self.ids, kinds, state.x, state.v, strict=True):
                 ls.vehicle.add(vid, ROUTE_ID, typeID=types[kind], depart="now", departLane="0",
                                departPos=repr(x), departSpeed=repr(v))
