@@ -317,18 +317,48 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, turned into the same clean stop as Ctrl-C (checkpoints and finished runs are kept)."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise Terminated()
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: parse, run, turn user errors into one line on stderr and exit status 2."""
+    """Entry point: parse, run, turn user errors into one line on stderr and exit status 2.
+
+    Ctrl-C (exit 130) and SIGTERM (exit 143) stop cleanly: training saves a checkpoint, experiments keep their
+    finished runs; the same command (``--resume`` for training) continues. An OS error while writing (disk full,
+    read-only folder) is one line and exit status 1; files already written are complete (atomic writes).
+    """
+    import signal
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = None
+    try:
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not in the main thread
+        previous = None
     try:
         return int(args.func(args) or 0)
     except UserError as exc:
         print(f"akhcfs: error: {exc}", file=sys.stderr)
         return exc.exit_code
-    except KeyboardInterrupt:
-        print("akhcfs: interrupted; finished runs are kept, rerun the same command to resume", file=sys.stderr)
-        return 130
+    except OSError as exc:
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"akhcfs: error: cannot write or read{where}: {exc.strerror or exc}; nothing already written was "
+              "changed, rerun to continue", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt as exc:
+        what = "terminated" if isinstance(exc, Terminated) else "interrupted"
+        print(f"akhcfs: {what}; finished runs and checkpoints are kept, rerun the same command to resume "
+              "(train: --resume)", file=sys.stderr)
+        return 143 if isinstance(exc, Terminated) else 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":
