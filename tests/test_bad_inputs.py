@@ -13,10 +13,9 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import pytest
-from test_cli import ngsim_frame
 
 from akhcfs_sumo.cli import main
+from test_cli import ngsim_frame
 
 
 def write_csv(df: pd.DataFrame, path: Path) -> str:
