@@ -55,7 +55,12 @@ gui: $(STAMP)
 train: $(STAMP)
 	$(AKHCFS) train --out runs/td3 --export controllers/td3_policy.pt $(if $(RESUME),--resume,--force)
 
-bench: $(STAMP)
+# Benchmarks also compare against Stable-Baselines3 and use Ray: install those extras once.
+$(VENV)/.extras: $(STAMP)
+	$(PY) -m pip install --quiet -e '.[dev,fast,sb3,ray]'
+	touch $(VENV)/.extras
+
+bench: $(VENV)/.extras
 	$(AKHCFS) bench --out benchmarks
 
 # Rebuild the SUMO network from its sources (tests check the committed one is what this produces).

@@ -168,6 +168,37 @@ def bench_akhcfs_latency(n_events: int = 4, scenario: str = "HAAA") -> dict[str,
     return out
 
 
+def bench_td3_vs_sb3(steps: int = 4000, repeats: int = 2) -> dict[str, Any]:
+    """Training throughput of this TD3 vs Stable-Baselines3's on the car-following env and on Pendulum-v1.
+
+    Runs ``benchmarks/td3_pendulum.py --compare-sb3`` (one single-threaded subprocess per measurement, the
+    same hyperparameters for both: the paper's network sizes); needs the ``sb3`` extra.
+    """
+    import subprocess
+    import sys
+
+    from akhcfs_sumo.paths import REPO_ROOT
+
+    script = REPO_ROOT / "benchmarks" / "td3_pendulum.py"
+    out: dict[str, Any] = {}
+    for env in ("akhcfs/CarFollowing-v0", "Pendulum-v1"):
+        tmp = REPO_ROOT / "benchmarks" / f".sb3_{env.replace('/', '_')}.json"
+        proc = subprocess.run([sys.executable, str(script), "--compare-sb3", "--env", env, "--compare-steps",
+                               str(steps), "--compare-repeats", str(repeats), "--compare-configs",
+                               "paper_sizes_update_every_50", "--out", str(tmp)], capture_output=True, text=True,
+                              check=False)
+        if proc.returncode != 0:
+            out[env] = {"error": proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else "failed"}
+            continue
+        data = json.loads(tmp.read_text())
+        tmp.unlink()
+        sec = next(v for k, v in data.items() if k.startswith("sb3_comparison"))
+        r = sec["paper_sizes_update_every_50"]
+        out[env] = {"ours_steps_per_s": round(r["ours_median"]), "sb3_steps_per_s": round(r["sb3_median"]),
+                    "ratio": round(r["ratio_vs_sb3"], 2), "steps": steps, "repeats": repeats, "target_ratio": 1.5}
+    return out
+
+
 def render_markdown(res: dict[str, Any]) -> str:
     """Readable table of the benchmark results."""
     m = res["machine"]
@@ -217,7 +248,18 @@ def render_markdown(res: dict[str, Any]) -> str:
                          f"{r['max_ms']} | {r['mcts_p50_ms']} | {r['mcts_p99_ms']} |")
         lines += ["", f"Target p99 <= {a['target_p99_ms']} ms. N histogram (default): "
                       f"{a['default_depth_N']['N_histogram']} (N = 0: TD3 alone, no search)."]
-    for key in ("td3_vs_sb3", "sweep"):
+    if "td3_vs_sb3" in res:
+        lines += ["", "## TD3 training throughput vs Stable-Baselines3 (same env, same hyperparameters: actor 32-16 "
+                      "tanh, critics 64-64 tanh (SB3 has one activation), buffer 20000, batch 100, update every 50, "
+                      "1k warm-up; one thread each)", "",
+                  "| env | ours [steps/s] | SB3 [steps/s] | ratio | target |", "|---|---|---|---|---|"]
+        for env, r in res["td3_vs_sb3"].items():
+            if "error" in r:
+                lines.append(f"| {env} | error: {r['error']} | | | |")
+            else:
+                lines.append(f"| {env} | {r['ours_steps_per_s']:,} | {r['sb3_steps_per_s']:,} | {r['ratio']} | "
+                             f">= {r['target_ratio']} |")
+    for key in ("sweep",):
         if key in res:
             lines += ["", f"## {key}", "", "```", json.dumps(res[key], indent=1)[:4000], "```"]
     return "\n".join(lines) + "\n"
@@ -233,6 +275,7 @@ def main(quick: bool = False, out_dir: Path | str = "benchmarks") -> int:
     res["cosim_vs_floor"] = bench_cosim_vs_floor(n_events=8 if quick else 40, repeats=2 if quick else 5)
     res["controllers"] = bench_controllers(n_events=1 if quick else 6)
     res["akhcfs_latency"] = bench_akhcfs_latency(n_events=1 if quick else 4)
+    res["td3_vs_sb3"] = bench_td3_vs_sb3(steps=1500 if quick else 4000, repeats=1 if quick else 2)
     write_atomic(out / "results.json", json.dumps(res, indent=2) + "\n")
     write_atomic(out / "RESULTS.md", render_markdown(res))
     print(render_markdown(res))
