@@ -16,13 +16,21 @@ EVENT ?=
 SPLIT ?= test
 STEPS ?=
 PYTEST_ARGS ?=
+CONTROLLERS ?= td3,hcfs,akhcfs,cacc
+SEEDS ?= 0
+WORKERS ?= 2
+BACKEND ?= process
+NAME ?= evaluation
+STRESS ?= 1
 
-.PHONY: setup test test-fast lint experiment gui bench net data train help clean
+.PHONY: setup test test-fast lint experiment gui bench net data train evaluate help clean
 
 help:
 	@echo "make experiment SCENARIO=HAAA CONTROLLER=cacc [EVENTS=N]   headless runs of every test event"
 	@echo "make test                                                  the whole test suite (slow tests too)"
 	@echo "make gui SCENARIO=HAAA EVENT=<id>                          one run in sumo-gui"
+	@echo "make evaluate [EVENTS=N WORKERS=2 BACKEND=process|ray]       the paper-scale sweep and its report"
+	@echo "make train [RESUME=1]                                      train and ship the TD3 policy"
 	@echo "make bench | lint | setup | net | data"
 
 $(STAMP): pyproject.toml
@@ -34,7 +42,7 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-test: $(STAMP)
+test: $(VENV)/.extras
 	$(PY) -m pytest $(PYTEST_ARGS)
 
 test-fast: $(STAMP)
@@ -55,13 +63,19 @@ gui: $(STAMP)
 train: $(STAMP)
 	$(AKHCFS) train --out runs/td3 --export controllers/td3_policy.pt $(if $(RESUME),--resume,--force)
 
-# Benchmarks also compare against Stable-Baselines3 and use Ray: install those extras once.
+# Tests and benchmarks also use Ray (sweep backend) and Stable-Baselines3 (throughput reference): install once.
 $(VENV)/.extras: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[dev,fast,sb3,ray]'
 	touch $(VENV)/.extras
 
 bench: $(VENV)/.extras
 	$(AKHCFS) bench --out benchmarks
+
+# The paper's Section 4.3 evaluation (every test event x 15 scenarios x controllers, + stress events), then the report.
+evaluate: $(if $(filter ray,$(BACKEND)),$(VENV)/.extras,$(STAMP))
+	$(AKHCFS) evaluate --controllers $(CONTROLLERS) --scenarios all --split $(SPLIT) $(if $(EVENTS),--events $(EVENTS)) \
+		--seeds $(SEEDS) --workers $(WORKERS) --backend $(BACKEND) --name $(NAME) $(if $(filter 1,$(STRESS)),--stress)
+	$(AKHCFS) report --name $(NAME)
 
 # Rebuild the SUMO network from its sources (tests check the committed one is what this produces).
 net: $(STAMP)

@@ -117,7 +117,7 @@ def test_energy_and_string_stability_equal_direct(sweep):
     res, rep = sweep["ng_res"], sweep["rep"]
     for c in CONTROLLERS:
         g = res[(res["controller"] == c) & (res["kind"] == "A")]
-        fuel, co2, km = rep["energy"]["overall"][c]["A"]
+        fuel, co2, _km = rep["energy"]["overall"][c]["A"]
         assert fuel == pytest.approx(g["fuel_mg"].sum() / g["distance_m"].sum(), rel=1e-12)
         assert co2 == pytest.approx(g["co2_mg"].sum() / g["distance_m"].sum(), rel=1e-12)
         assert 20.0 < fuel < 200.0  # a petrol passenger car, g/km

@@ -276,6 +276,9 @@ def main(quick: bool = False, out_dir: Path | str = "benchmarks") -> int:
     res["controllers"] = bench_controllers(n_events=1 if quick else 6)
     res["akhcfs_latency"] = bench_akhcfs_latency(n_events=1 if quick else 4)
     res["td3_vs_sb3"] = bench_td3_vs_sb3(steps=1500 if quick else 4000, repeats=1 if quick else 2)
+    from akhcfs_sumo import bench_sweep
+
+    res["sweep"] = bench_sweep.run_all(quick=quick)
     write_atomic(out / "results.json", json.dumps(res, indent=2) + "\n")
     write_atomic(out / "RESULTS.md", render_markdown(res))
     print(render_markdown(res))

@@ -310,6 +310,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--followers", type=int, default=4, help="3 or 4")
     s.set_defaults(func=cmd_scenarios)
 
+    from akhcfs_sumo.report import add_report_parser
+    from akhcfs_sumo.sweep import add_evaluate_parser
+
+    add_evaluate_parser(sub)
+    add_report_parser(sub)
+
     bn = sub.add_parser("bench", help="run the benchmarks (writes benchmarks/results.json and RESULTS.md)")
     bn.add_argument("--quick", action="store_true", help="short version (for CI smoke)")
     bn.add_argument("--out", default="benchmarks", help="output folder")

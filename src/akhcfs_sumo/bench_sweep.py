@@ -1,0 +1,181 @@
+"""Benchmarks of the evaluation sweep (called from ``make bench``): throughput, parallel efficiency, memory.
+
+Every function runs real sweeps (:func:`akhcfs_sumo.sweep.run_sweep`, process backend) in a temporary folder on
+the shipped test events and returns a plain dict; rendering is the caller's. Timings come from the sweep's own
+records: each run's wall time is measured inside its worker (controller construction, the SUMO run, the metrics),
+the end-to-end time around the whole sweep (pool start-up and result writing included).
+
+* :func:`bench_throughput`: per controller, runs per minute and simulation steps per second per core (one worker);
+* :func:`bench_parallel_efficiency`: the same task list with 1 and 2 workers, efficiency = T1 / (2 T2);
+* :func:`project_paper_scale`: the wall time of the paper-scale evaluation (4,157,745 steps per controller) on
+  this machine from the two above;
+* :func:`bench_memory`: worker resident memory over a long sweep of cheap runs (CACC, first 100 steps), with
+  worker recycling off, at 100 and at 1000 finished runs.
+
+The machine's load average is recorded with each figure: other processes on a small machine skew them.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from akhcfs_sumo.sweep import PAPER_STEPS_PER_CONTROLLER
+
+
+def _events(n: int) -> list[Any]:
+    """The first ``n`` test events of the shipped catalogue."""
+    from akhcfs_sumo.data.events import load_catalogue
+    from akhcfs_sumo.paths import DEFAULT_CATALOGUE
+
+    return list(load_catalogue(DEFAULT_CATALOGUE).subset("test"))[:n]
+
+
+def _load() -> list[float]:
+    """1, 5 and 15 minute load averages (NaN where unavailable)."""
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        return [math.nan] * 3
+
+
+def _timed_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Sequence[Any], workers: int,
+                 max_steps: int | None = None, max_tasks_per_child: int | None = 1000) -> dict[str, Any]:
+    """One fresh sweep in a temporary folder: end-to-end seconds and its timings table."""
+    import pandas as pd
+
+    from akhcfs_sumo.sweep import run_sweep
+
+    with tempfile.TemporaryDirectory(prefix="akhcfs-bench-") as tmp:
+        t0 = time.perf_counter()
+        df = run_sweep(list(controllers), list(scenarios), list(events), [0], Path(tmp), workers=workers,
+                       progress=False, max_steps=max_steps, max_tasks_per_child=max_tasks_per_child,
+                       companions=False, trace_events=[])
+        wall = time.perf_counter() - t0
+        tim = pd.read_csv(Path(tmp) / "timings.csv")
+    return {"wall_s": wall, "timings": tim, "summary": df.attrs["summary"]}
+
+
+def bench_throughput(controllers: Sequence[str] = ("cacc", "td3", "hcfs"), n_events: int = 10,
+                     scenarios: Sequence[str] | None = None) -> dict[str, Any]:
+    """Per controller, one worker: runs per minute (end to end and per core) and sim-steps per second per core.
+
+    ``steps_per_s_per_core`` = simulated steps / sum of the runs' in-worker wall times (what one core does);
+    ``runs_per_min`` = runs / end-to-end wall time (with pool start-up and record writing).
+    """
+    from akhcfs_sumo.controllers import available
+    from akhcfs_sumo.scenarios import mixed_scenarios
+
+    scs = list(scenarios or mixed_scenarios(4))
+    evs = _events(n_events)
+    out: dict[str, Any] = {"events": len(evs), "scenarios": len(scs), "workers": 1, "load_before": _load()}
+    for c in controllers:
+        if c not in available():
+            out[c] = {"skipped": "not registered"}
+            continue
+        r = _timed_sweep([c], scs, evs, workers=1)
+        tim = r["timings"]
+        busy = float(tim["wall_s"].sum())
+        steps = int(tim["steps"].sum())
+        out[c] = {"runs": len(tim), "steps": steps, "wall_s": round(r["wall_s"], 2), "busy_s": round(busy, 2),
+                  "runs_per_min": round(60.0 * len(tim) / r["wall_s"], 1),
+                  "runs_per_min_per_core": round(60.0 * len(tim) / busy, 1) if busy > 0 else None,
+                  "steps_per_s_per_core": round(steps / busy) if busy > 0 else None,
+                  "overhead_s": round(r["wall_s"] - busy, 2)}
+    out["load_after"] = _load()
+    return out
+
+
+def bench_parallel_efficiency(controller: str = "hcfs", n_events: int = 30,
+                              scenarios: Sequence[str] | None = None) -> dict[str, Any]:
+    """The same task list with 1 and 2 workers: efficiency = T1 / (2 T2) on end-to-end wall times.
+
+    Also the utilisation (sum of in-worker run times over workers x wall) and the per-run slowdown with two
+    workers (mean in-worker run time with 2 over that with 1: CPU contention, e.g. from other processes).
+    """
+    from akhcfs_sumo.scenarios import mixed_scenarios
+
+    scs = list(scenarios or mixed_scenarios(4))
+    evs = _events(n_events)
+    res = {}
+    load0 = _load()
+    for w in (1, 2):
+        r = _timed_sweep([controller], scs, evs, workers=w)
+        tim = r["timings"]
+        res[w] = {"wall_s": r["wall_s"], "busy_s": float(tim["wall_s"].sum()), "runs": len(tim),
+                  "mean_run_s": float(tim["wall_s"].mean())}
+    t1, t2 = res[1]["wall_s"], res[2]["wall_s"]
+    return {"controller": controller, "runs": res[1]["runs"], "events": len(evs), "scenarios": len(scs),
+            "t1_s": round(t1, 2), "t2_s": round(t2, 2), "efficiency": round(t1 / (2.0 * t2), 3),
+            "speedup": round(t1 / t2, 3),
+            "utilisation_1": round(res[1]["busy_s"] / t1, 3), "utilisation_2": round(res[2]["busy_s"] / (2 * t2), 3),
+            "per_run_slowdown_2_workers": round(res[2]["mean_run_s"] / res[1]["mean_run_s"], 3),
+            "cores": os.cpu_count(), "load_before": load0, "load_after": _load()}
+
+
+def project_paper_scale(throughput: dict[str, Any], efficiency: float, workers: int = 2,
+                        steps_per_controller: int = PAPER_STEPS_PER_CONTROLLER) -> dict[str, Any]:
+    """Projected wall time of the paper-scale evaluation with ``workers`` workers at the measured efficiency.
+
+    Per controller: ``steps / (steps_per_s_per_core x workers x efficiency)``; the total over the controllers
+    measured (the paper's three plus CACC where present).
+    """
+    out: dict[str, Any] = {"steps_per_controller": steps_per_controller, "workers": workers,
+                           "efficiency": efficiency, "per_controller_h": {}}
+    total = 0.0
+    for c, v in throughput.items():
+        if not isinstance(v, dict) or not v.get("steps_per_s_per_core"):
+            continue
+        h = steps_per_controller / (v["steps_per_s_per_core"] * workers * max(efficiency, 1e-9)) / 3600.0
+        out["per_controller_h"][c] = round(h, 3)
+        total += h
+    out["total_h"] = round(total, 3)
+    out["core_h"] = round(sum(steps_per_controller / v["steps_per_s_per_core"] / 3600.0
+                              for v in throughput.values() if isinstance(v, dict) and v.get("steps_per_s_per_core")),
+                          3)
+    return out
+
+
+def bench_memory(n_runs: int = 1000, checkpoints: Sequence[int] = (100, 1000), workers: int = 2,
+                 max_steps: int = 100, controller: str = "cacc") -> dict[str, Any]:
+    """Worker RSS over a long sweep of cheap runs, recycling off: peak and current RSS at each checkpoint.
+
+    Runs are CACC on the first ``max_steps`` steps of test events in every scenario (enough events for
+    ``n_runs`` runs). At each checkpoint (runs finished, in completion order) the largest peak RSS (``ru_maxrss``)
+    and the largest current RSS (``VmRSS``) any worker reported so far.
+    """
+    from akhcfs_sumo.scenarios import mixed_scenarios
+
+    scs = mixed_scenarios(4)
+    evs = _events(math.ceil(n_runs / len(scs)))
+    r = _timed_sweep([controller], scs, evs, workers=workers, max_steps=max_steps, max_tasks_per_child=None)
+    tim = r["timings"].sort_values("finished_unix").reset_index(drop=True)
+    out: dict[str, Any] = {"controller": controller, "runs": len(tim), "workers": workers, "max_steps": max_steps,
+                           "max_tasks_per_child": None, "wall_s": round(r["wall_s"], 2),
+                           "worker_pids": sorted(int(p) for p in tim["worker_pid"].unique()), "at": {}}
+    for n in checkpoints:
+        upto = tim.iloc[: min(n, len(tim))]
+        out["at"][int(n)] = {"runs": len(upto), "peak_rss_mb": round(float(upto["maxrss_mb"].max()), 1),
+                             "rss_mb": round(float(upto["rss_mb"].max()), 1)}
+    first, last = out["at"][int(checkpoints[0])], out["at"][int(checkpoints[-1])]
+    out["peak_growth_mb"] = round(last["peak_rss_mb"] - first["peak_rss_mb"], 1)
+    out["flat"] = bool(out["peak_growth_mb"] <= max(20.0, 0.05 * first["peak_rss_mb"]))
+    return out
+
+
+def run_all(quick: bool = False) -> dict[str, Any]:
+    """Every sweep benchmark (``quick``: smaller task lists, for CI smoke) and the paper-scale projection."""
+    from akhcfs_sumo.controllers import available
+    from akhcfs_sumo.provenance import machine
+
+    ctl = [c for c in ("cacc", "td3", "hcfs", "akhcfs") if c in available()]
+    thr = bench_throughput(ctl, n_events=2 if quick else 10)
+    eff = bench_parallel_efficiency("hcfs" if "hcfs" in ctl else ctl[0], n_events=4 if quick else 30)
+    mem = bench_memory(n_runs=150 if quick else 1000, checkpoints=(100, 150) if quick else (100, 1000))
+    return {"machine": machine(), "throughput": thr, "parallel_efficiency": eff,
+            "projection": project_paper_scale(thr, eff["efficiency"], workers=2), "memory": mem, "quick": quick}

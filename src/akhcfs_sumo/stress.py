@@ -1,0 +1,291 @@
+"""Synthetic leader manoeuvres beyond NGSIM (stress events) and whether their collisions are avoidable.
+
+Stress events (``source = "stress"``, ids ``stress:<kind>_...``) start at step 0 from the paper's initial
+condition (every follower at the head's speed, 0.6 s headway) and last long enough for the platoon to settle:
+
+* ``stress:brake_-D_vV``: emergency braking to a stop at D m/s^2 (3, 5, 7, 9) from V m/s (10, 20, 30), then
+  standstill for 20 s;
+* ``stress:wave_aA_pP``: stop-and-go waves ``v(t) = A (1 - sin(2 pi t / P))`` (0 to 2A m/s) for three periods
+  (amplitude A = 6 or 10 m/s, period P = 10 or 20 s), then constant speed A for 10 s;
+* ``stress:drop_V0toV1_dD``: a sudden speed drop from V0 to V1 at D m/s^2 (20 to 10 at 3, 25 to 10 at 6, 30 to
+  15 at 9), then constant V1 for 20 s.
+
+The recorded positions follow SUMO's Euler update ``x_{k+1} = x_k + dt v_{k+1}``, so the replayed head drives
+exactly the speeds listed here.
+
+Avoidability. Vehicles only react to the vehicle ahead, so a follower's predecessor drives the same trajectory
+whatever the follower does. The best case of a follower bounded at ``a_bound`` with the lag of Eq. (22) is full
+braking: the command ``-a_bound`` at every step gives, through the (monotone) Euler lag of
+:func:`~akhcfs_sumo.vehicles.lag.lag_step`, the lowest performed acceleration, speed and position at every later
+step. If full braking from a state still makes contact with the predecessor's trajectory, *no* admissible command
+sequence avoids it (unavoidable); otherwise the collision was avoidable. Here:
+
+* the first follower (right behind the scripted head) is checked exactly over the whole event, from the initial
+  platoon state, against the head's replay (:func:`first_follower_avoidability`): a property of the event;
+* a later follower is checked against its predecessor's actual trajectory in the run's trace
+  (:func:`follower_avoidability`); where the run ended before the event (a collision ends a run) the predecessor
+  is then assumed to stop as hard as physically possible (``idm.emergency_decel``), so the verdict "avoidable"
+  holds whatever it did next;
+* :func:`last_avoidable_step` finds, for a collision, the last step from whose actual state full braking would
+  still have avoided the contact (the paper's Case 1 argument, "on the 478th timestep no collision can be
+  avoided by any acceleration").
+
+The check treats every follower as an AV (bounded at ``a_bound`` with the lag), whatever it is in the scenario.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from akhcfs_sumo.config import Config
+from akhcfs_sumo.data.events import Event
+from akhcfs_sumo.vehicles.lag import lag_step
+
+if TYPE_CHECKING:
+    from akhcfs_sumo.sim.run import RunResult, Trace
+
+STRESS_SOURCE = "stress"
+"""``Event.source`` of every stress event."""
+
+BRAKE_DECELS = (3.0, 5.0, 7.0, 9.0)
+"""emergency-braking decelerations [m/s^2]"""
+BRAKE_SPEEDS = (10.0, 20.0, 30.0)
+"""initial speeds of the emergency brakings [m/s]"""
+WAVES = ((6.0, 10.0), (6.0, 20.0), (10.0, 10.0), (10.0, 20.0))
+"""(amplitude A [m/s], period P [s]) of the stop-and-go waves v = A (1 - sin(2 pi t / P))"""
+DROPS = ((20.0, 10.0, 3.0), (25.0, 10.0, 6.0), (30.0, 15.0, 9.0))
+"""(from [m/s], to [m/s], deceleration [m/s^2]) of the sudden speed drops"""
+SETTLE_S = 20.0
+"""time held at the final speed after a braking or a drop [s]"""
+
+
+def _num(v: float) -> str:
+    """Compact number for ids: 9.0 -> '9', 2.5 -> '2.5'."""
+    return f"{v:g}"
+
+
+def event_from_speeds(v: np.ndarray, event_id: str, dt: float = 0.1, meta: dict[str, Any] | None = None) -> Event:
+    """An :class:`Event` whose replayed head drives exactly the speeds ``v`` (``x_{k+1} = x_k + dt v_{k+1}``)."""
+    v = np.maximum(np.asarray(v, dtype=float), 0.0)
+    x = np.concatenate([[0.0], np.cumsum(v[1:] * dt)])
+    a = np.concatenate([[0.0], np.diff(v) / dt])
+    ev = Event(event_id, STRESS_SOURCE, dt, x, v, a, meta=dict(meta or {}))
+    ev.validate()
+    return ev
+
+
+def braking_event(decel: float, v0: float, dt: float = 0.1, settle: float = SETTLE_S) -> Event:
+    """Emergency braking from ``v0`` at ``decel`` to a stop from step 0, then standstill for ``settle`` s."""
+    n = math.ceil((v0 / decel + settle) / dt) + 1
+    t = np.arange(n) * dt
+    v = np.maximum(v0 - decel * t, 0.0)
+    return event_from_speeds(v, f"stress:brake_-{_num(decel)}_v{_num(v0)}", dt,
+                             {"kind": "brake", "decel": decel, "v0": v0, "onset_step": 0})
+
+
+def wave_event(amplitude: float, period: float, dt: float = 0.1, periods: int = 3, hold: float = 10.0) -> Event:
+    """Stop-and-go waves ``v = A (1 - sin(2 pi t / P))`` for ``periods`` periods, then speed A for ``hold`` s."""
+    n_wave = round(periods * period / dt)
+    t = np.arange(n_wave) * dt
+    v = amplitude * (1.0 - np.sin(2.0 * math.pi * t / period))
+    v = np.concatenate([v, np.full(round(hold / dt) + 1, amplitude)])
+    return event_from_speeds(v, f"stress:wave_a{_num(amplitude)}_p{_num(period)}", dt,
+                             {"kind": "wave", "amplitude": amplitude, "period": period, "periods": periods,
+                              "onset_step": 0})
+
+
+def drop_event(v_from: float, v_to: float, decel: float, dt: float = 0.1, settle: float = SETTLE_S) -> Event:
+    """A sudden speed drop from ``v_from`` to ``v_to`` at ``decel`` from step 0, then ``v_to`` for ``settle`` s."""
+    n = math.ceil(((v_from - v_to) / decel + settle) / dt) + 1
+    t = np.arange(n) * dt
+    v = np.maximum(v_from - decel * t, v_to)
+    return event_from_speeds(v, f"stress:drop_{_num(v_from)}to{_num(v_to)}_d{_num(decel)}", dt,
+                             {"kind": "drop", "v_from": v_from, "v_to": v_to, "decel": decel, "onset_step": 0})
+
+
+def stress_events(dt: float = 0.1) -> list[Event]:
+    """The stress event set: 12 emergency brakings, 4 stop-and-go waves, 3 sudden speed drops (in that order)."""
+    evs = [braking_event(d, v0, dt) for v0 in BRAKE_SPEEDS for d in BRAKE_DECELS]
+    evs += [wave_event(a, p, dt) for a, p in WAVES]
+    evs += [drop_event(f, t, d, dt) for f, t, d in DROPS]
+    return evs
+
+
+def is_stress(event_id: str) -> bool:
+    """True for the id of a stress event."""
+    return str(event_id).startswith("stress:")
+
+
+@dataclass(frozen=True)
+class Avoidability:
+    """Outcome of the best-case (full-braking) check of one follower against its predecessor's trajectory.
+
+    Attributes:
+        avoidable: full braking keeps the bumper gap above ``sim.collision_gap`` over the whole horizon.
+        min_gap: the smallest gap under full braking over the horizon [m].
+        min_gap_step: trace row of that smallest gap.
+        start_step: the row full braking starts from.
+        end_step: the last row checked (the predecessor's trajectory is known up to it).
+
+    """
+
+    avoidable: bool
+    min_gap: float
+    min_gap_step: int
+    start_step: int
+    end_step: int
+
+
+def full_brake(x0: float, v0: float, a0: float, n_steps: int, cfg: Config) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and speeds (rows 0..n_steps) of a vehicle commanding ``-a_bound`` at every step through the lag.
+
+    Row 0 is the given state; each step is :func:`~akhcfs_sumo.vehicles.lag.lag_step` then
+    ``x_{k+1} = x_k + dt v_{k+1}`` (exactly how an AV moves in the co-simulation).
+    """
+    dt, av = cfg.sim.dt, cfg.av
+    xs = np.empty(n_steps + 1)
+    vs = np.empty(n_steps + 1)
+    x, v, a = float(x0), float(v0), float(a0)
+    xs[0], vs[0] = x, v
+    for k in range(1, n_steps + 1):
+        v, a = lag_step(v, a, -av.a_bound, av, dt)
+        x += dt * v
+        xs[k], vs[k] = x, v
+    return xs, vs
+
+
+def full_brake_margin(pred_x: np.ndarray, x0: float, v0: float, a0: float, cfg: Config,
+                      start_step: int = 0) -> Avoidability:
+    """Full braking from state (x0, v0, a0) at row ``start_step`` against the predecessor's positions ``pred_x``.
+
+    ``pred_x[j]`` is the predecessor's front bumper at row ``start_step + j`` (j = 0 is the start row). The gap is
+    checked at rows ``start_step + 1 ..`` (the start row's gap is the given state's).
+    """
+    pred_x = np.asarray(pred_x, dtype=float)
+    n = len(pred_x) - 1
+    end = start_step + max(n, 0)
+    if n < 1:
+        gap0 = float(pred_x[0] - cfg.vehicle.length - x0) if len(pred_x) else math.inf
+        return Avoidability(gap0 > cfg.sim.collision_gap, gap0, start_step, start_step, end)
+    xs, _ = full_brake(x0, v0, a0, n, cfg)
+    gaps = pred_x[1:] - cfg.vehicle.length - xs[1:]
+    j = int(np.argmin(gaps))
+    return Avoidability(bool(np.all(gaps > cfg.sim.collision_gap)), float(gaps[j]), start_step + 1 + j,
+                        start_step, end)
+
+
+def first_follower_avoidability(event: Event, n_followers: int, cfg: Config) -> Avoidability:
+    """Exact check of the first follower over the whole event, from the paper's initial platoon state.
+
+    The head replays the event exactly (row k at ``x_head0 + x_k - x_0``); the first follower starts at the head's
+    speed, at the initial gap, with zero acceleration, and brakes fully from step 0. The answer does not depend on
+    the scenario (the head's start position cancels out).
+    """
+    from akhcfs_sumo.sim.run import head_start_position
+    from akhcfs_sumo.vehicles.platoon import initial_gap
+
+    x_head0 = head_start_position(event, n_followers, cfg)
+    head_x = x_head0 + (np.asarray(event.x, dtype=float) - float(event.x[0]))
+    x0 = x_head0 - initial_gap(float(event.v[0]), cfg) - cfg.vehicle.length
+    return full_brake_margin(head_x, x0, float(event.v[0]), 0.0, cfg)
+
+
+def predecessor_track(trace: Trace, follower: int, cfg: Config, end_step: int | None = None,
+                      event: Event | None = None) -> tuple[np.ndarray, bool]:
+    """Positions (from row 0) of ``follower``'s predecessor over which a full-braking check runs.
+
+    Follower 1's predecessor is the scripted head: with ``event`` given, its replay over the whole event (exact,
+    whatever the run's length). Otherwise the trace's rows up to ``end_step`` (default the last row); if that
+    horizon ends before the event does (a collision ended the run, or ``end_step`` cuts it), the predecessor is
+    assumed to brake to a stop at the physical limit ``idm.emergency_decel`` right after it -- the worst it can do
+    -- so "avoidable" then holds whatever the predecessor did next. Returns (positions, extended).
+    """
+    last = trace.x.shape[0] - 1
+    end = last if end_step is None else min(int(end_step), last)
+    if follower == 1 and event is not None:
+        head = float(trace.x[0, 0]) + (np.asarray(event.x, dtype=float) - float(event.x[0]))
+        return head[: max(end, len(head) - 1) + 1], False
+    pred = np.asarray(trace.x[: end + 1, follower - 1], dtype=float)
+    event_end = (len(event.x) - 1) if event is not None else math.inf
+    if end >= event_end:
+        return pred, False
+    dt, d = cfg.sim.dt, cfg.idm.emergency_decel
+    v = float(trace.v[end, follower - 1])
+    v_ego = float(np.max(trace.v[: end + 1, follower]))
+    n_ext = math.ceil(v / d / dt) + math.ceil(v_ego / cfg.av.a_bound / dt + 4 * cfg.av.lag_tau / dt) + 10
+    ext = np.empty(n_ext)
+    x = float(pred[-1])
+    for k in range(n_ext):
+        v = max(0.0, v - d * dt)
+        x += dt * v
+        ext[k] = x
+    return np.concatenate([pred, ext]), True
+
+
+def follower_avoidability(trace: Trace, follower: int, cfg: Config, start_step: int = 0,
+                          end_step: int | None = None, event: Event | None = None) -> Avoidability:
+    """Full braking of ``follower`` from its state at row ``start_step`` of ``trace`` against its predecessor.
+
+    The predecessor's track is :func:`predecessor_track` (the head's exact replay for follower 1 when ``event``
+    is given; otherwise the actual trajectory up to ``end_step``, extended by the hardest physical stop when the
+    horizon ends before the event). The follower's performed acceleration at the start row is the lag state it
+    brakes from.
+    """
+    s = int(start_step)
+    pred, _ = predecessor_track(trace, follower, cfg, end_step, event)
+    return full_brake_margin(pred[s:], float(trace.x[s, follower]), float(trace.v[s, follower]),
+                             float(trace.a[s, follower]), cfg, start_step=s)
+
+
+def last_avoidable_step(trace: Trace, follower: int, collision_step: int, cfg: Config, event: Event | None = None,
+                        lookback: int = 200) -> int | None:
+    """The last row from whose actual state full braking would have avoided the contact.
+
+    The predecessor's track is :func:`predecessor_track` cut at ``collision_step`` (so for a later follower the
+    predecessor is assumed to stop as hard as physically possible right after the collision step; for follower 1
+    the head's replay is known to the end of the event). Scans back from ``collision_step - 1`` over at most
+    ``lookback`` rows; ``None`` if full braking fails from every row scanned. Unavoidability is upward closed (the
+    actual state at k+1 is reachable from k, and full braking from k dominates it), so every row after the returned
+    one is unavoidable.
+    """
+    k_c = int(collision_step)
+    pred, _ = predecessor_track(trace, follower, cfg, k_c, event)
+    for s in range(k_c - 1, max(-1, k_c - 1 - lookback), -1):
+        r = full_brake_margin(pred[s:], float(trace.x[s, follower]), float(trace.v[s, follower]),
+                              float(trace.a[s, follower]), cfg, start_step=s)
+        if r.avoidable:
+            return s
+    return None
+
+
+def avoidability_rows(result: RunResult, event: Event, cfg: Config) -> list[dict[str, Any]]:
+    """Per follower of a run: ``avoidable_full_brake`` and ``full_brake_min_gap`` of full braking from step 0.
+
+    Follower 1 is checked exactly against the head's replay over the whole event; later followers against the
+    predecessor's trajectory in the run's trace, extended by the hardest physical stop if the run ended early.
+    """
+    tr = result.trace
+    n_f = tr.x.shape[1] - 1
+    rows = []
+    for i in range(1, n_f + 1):
+        r = first_follower_avoidability(event, n_f, cfg) if i == 1 else follower_avoidability(tr, i, cfg,
+                                                                                               event=event)
+        rows.append({"follower": i, "avoidable_full_brake": r.avoidable, "full_brake_min_gap": r.min_gap,
+                     "full_brake_end_step": r.end_step})
+    return rows
+
+
+def stress_table(events: list[Event], cfg: Config, n_followers: int = 4) -> list[dict[str, Any]]:
+    """One row per stress event: its parameters and the exact first-follower avoidability."""
+    out = []
+    for ev in events:
+        r = first_follower_avoidability(ev, n_followers, cfg)
+        out.append({"event_id": ev.event_id, "kind": ev.meta.get("kind", ""), "duration_s": round(ev.duration, 1),
+                    "v0": float(ev.v[0]), "v_min": float(np.min(ev.v)), "max_decel": float(-np.min(np.diff(ev.v))
+                                                                                       / ev.dt),
+                    "first_follower_avoidable": r.avoidable, "full_brake_min_gap_m": r.min_gap})
+    return out
