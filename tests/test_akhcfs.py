@@ -177,3 +177,17 @@ def test_bit_identical_reruns(catalogue, cfg):
     runs = [run_event(ev, "HAAA", make_controller("akhcfs", cfg), cfg, seed=11) for _ in range(2)]
     np.testing.assert_array_equal(runs[0].trace.x, runs[1].trace.x)
     np.testing.assert_array_equal(runs[0].trace.u, runs[1].trace.u)
+
+
+def test_decision_trace_written_by_the_experiment(tmp_path, capsys):
+    import pandas as pd
+
+    from akhcfs_sumo.cli import main
+
+    out = tmp_path / "exp"
+    assert main(["experiment", "--controller", "akhcfs", "--events", "1", "--controller-set", "trace_decisions=true",
+                 "--out", str(out), "--no-progress"]) == 0
+    (f,) = list((out / "traces").glob("*.decisions.csv"))
+    d = pd.read_csv(f)
+    assert list(d.columns) == ["step", "vehicle", "N", "P_N", "R", "H", "a_td3", "a_cacc", "a"]
+    assert set(d["vehicle"]) == {2, 3, 4} and d["H"].between(0, 1).all()

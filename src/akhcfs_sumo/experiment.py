@@ -124,6 +124,10 @@ def run_experiment(spec: ExperimentSpec, cfg: Config, controller_options: dict[s
             if backend is None:
                 backend = SumoPlatoon(cfg)
             res = run_event(ev, sc, controller, cfg, seed=spec.seed, backend=backend, road=road)
+            if res.extras.get("decisions"):  # AK-HCFS decision trace (controller option trace_decisions)
+                cols = ["step", "vehicle", "N", "P_N", "R", "H", "a_td3", "a_cacc", "a"]
+                write_atomic(spec.out_dir / "traces" / f"{key}.decisions.csv",
+                             pd.DataFrame(res.extras["decisions"], columns=cols).to_csv(index=False))
             r = result_rows(res, cfg)
             write_atomic(path, json.dumps({"key": key, "rows": r}, default=_json_default))
             rows.extend(r)

@@ -637,15 +637,24 @@ def differences(ctl: Sequence[str], col: dict[str, Any], stats: dict[str, Any], 
 
 
 REASONS = [
-    "Data: NGSIM I-80 instead of US-101 (no US-101 data was obtainable offline; docs/paper_readings.md R12), so the "
-    "leaders' speed profiles differ (the paper's mean-speed groups span 13 1-m/s bins, ours are listed under Fig. 13).",
+    "TD3 model selection: our TD3 is the policy of the best of 30 noise-free evaluations on held-back training "
+    "events (R19); the paper does not say which policy it tested. The last policy of the same training collided in "
+    "174 of 210 held-back runs (controllers/td3_learning_curve.png): the paper's reward has no collision term and "
+    "ending an episode early raises the return (R25), so an unselected TD3 drifts towards collisions. This is the "
+    "likeliest reason why our TD3 has far fewer collisions than the paper's 58, and why HCFS and AK-HCFS, which build "
+    "on it, have none to remove.",
+    "Data: NGSIM I-80 instead of US-101 (no US-101 data was obtainable offline; docs/paper_readings.md R12). I-80 "
+    "4:00-4:15 pm is congested: the leaders are slower (mean AV speed here about 8 m/s against the paper's median "
+    "10.6 m/s in Table 6) and there is stop-and-go, so the speeds, TTC and jerk distributions differ.",
     "Size: 143 test events instead of 456 (our catalogue has 475 events after the paper's filters and near-duplicate "
     "removal, split 70/30), so collision counts scale down and rare events may be missing altogether.",
     "Our readings of the paper's open points (docs/paper_readings.md), notably the CACC standstill distance (R7), "
-    "the comfort-term scale (R10), TD3's policy_delay (R16), the hybrids' head prediction (R5) and the vehicle "
-    "length (R3); and our own trained TD3 policy (controllers/td3_policy.pt), which the hybrids build on.",
+    "the CACC output bounded before blending (R24), the comfort-term scale (R10), TD3's policy_delay (R16), the "
+    "hybrids' constant-speed head prediction (R5), the MCTS reward and action set (R22, R23) and the vehicle length "
+    "(R3).",
     "The paper's per-vehicle statistics may include colliding vehicles and human drivers differently from ours "
-    "(here: AVs only in Tables 4-6, every follower in the 'all followers' tables; a colliding run ends at contact).",
+    "(here: AVs only in Tables 4-6, every follower in the 'all followers' tables; a colliding run ends at contact). "
+    "The paper's TD3 row of Table 4 (minimum and Q1 of 0) suggests many vehicles at contact or nearly so.",
     "SUMO's IDM for the human drivers (R11) differs from Eqs. (23)-(24) at the free-road and braking limits.",
 ]
 """The likeliest reasons for differences, as text the lead refines (nothing in the code is tuned to the paper)."""
