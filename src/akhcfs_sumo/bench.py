@@ -259,9 +259,30 @@ def render_markdown(res: dict[str, Any]) -> str:
             else:
                 lines.append(f"| {env} | {r['ours_steps_per_s']:,} | {r['sb3_steps_per_s']:,} | {r['ratio']} | "
                              f">= {r['target_ratio']} |")
-    for key in ("sweep",):
-        if key in res:
-            lines += ["", f"## {key}", "", "```", json.dumps(res[key], indent=1)[:4000], "```"]
+    if "sweep" in res:
+        w = res["sweep"]
+        t = w["throughput"]
+        lines += ["", f"## Sweep throughput ({t['events']} test events x {t['scenarios']} scenarios per controller, "
+                      f"{t['workers']} worker)", "",
+                  "| controller | runs | runs/min | runs/min per busy core | sim-steps/s per core |",
+                  "|---|---|---|---|---|"]
+        for c in ("cacc", "td3", "hcfs", "akhcfs"):
+            if c in t:
+                r = t[c]
+                lines.append(f"| {c} | {r['runs']} | {r['runs_per_min']:,} | {r['runs_per_min_per_core']:,} | "
+                             f"{r['steps_per_s_per_core']:,} |")
+        e, pj, m = w["parallel_efficiency"], w["projection"], w["memory"]
+        lines += ["", f"Parallel efficiency ({e['controller']}, {e['runs']} runs): T1 = {e['t1_s']} s, T2 = "
+                      f"{e['t2_s']} s, efficiency T1 / (2 T2) = {e['efficiency']} (target >= 0.85).", "",
+                  f"Projected paper-scale evaluation ({pj['steps_per_controller']:,} steps per controller, "
+                  f"{pj['workers']} workers at the measured efficiency): "
+                  + ", ".join(f"{k} {v} h" for k, v in pj["per_controller_h"].items())
+                  + f"; all four {pj['total_h']} h ({pj['core_h']} core-h); TD3 + HCFS + AK-HCFS "
+                  f"{round(sum(v for k, v in pj['per_controller_h'].items() if k != 'cacc'), 3)} h (target < 1 h).",
+                  "", f"Memory per worker over a {m['runs']}-run sweep ({m['controller']}, {m['workers']} workers, "
+                      f"no worker recycling): RSS {m['at']['100']['rss_mb']} MB at 100 runs, "
+                      f"{m['at']['1000']['rss_mb']} MB at 1000 runs; peak {m['at']['100']['peak_rss_mb']} / "
+                      f"{m['at']['1000']['peak_rss_mb']} MB (flat: {m['flat']})."]
     return "\n".join(lines) + "\n"
 
 
