@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from akhcfs_sumo.errors import ConfigError, UserError
+from akhcfs_sumo.errors import ConfigError, Terminated, UserError
 from akhcfs_sumo.paths import CONTROLLERS_DIR, DEFAULT_CATALOGUE, DEFAULT_SHARED, EXPERIMENTS_DIR
 
 
@@ -321,10 +321,6 @@ def build_parser() -> argparse.ArgumentParser:
     bn.add_argument("--out", default="benchmarks", help="output folder")
     bn.set_defaults(func=cmd_bench)
     return p
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, turned into the same clean stop as Ctrl-C (checkpoints and finished runs are kept)."""
 
 
 def _on_sigterm(signum: int, frame: Any) -> None:

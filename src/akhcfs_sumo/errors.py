@@ -31,3 +31,7 @@ class CheckpointError(UserError):
 
 class SumoError(UserError):
     """SUMO could not be started (binary or library missing) or failed during a run."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, turned into the same clean stop as Ctrl-C (checkpoints and finished runs are kept)."""

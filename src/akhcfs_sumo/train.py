@@ -18,6 +18,7 @@ import csv
 import io
 import json
 import math
+import signal
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +29,7 @@ import numpy as np
 from akhcfs_sumo.agents.td3 import TD3Agent, TD3Config
 from akhcfs_sumo.config import Config, config_hash
 from akhcfs_sumo.data.events import Catalogue, Event
-from akhcfs_sumo.errors import CheckpointError, ConfigError
+from akhcfs_sumo.errors import CheckpointError, ConfigError, Terminated
 from akhcfs_sumo.experiment import write_atomic
 from akhcfs_sumo.mdp import normalised_observation, step_reward
 from akhcfs_sumo.provenance import code_version, now_iso, versions
@@ -241,8 +242,12 @@ class Trainer:
         bar = tqdm(total=target, initial=a.env_steps, desc="train td3", unit="step", disable=not self.progress,
                    mininterval=1.0, dynamic_ncols=True)
         t_seg, s_seg = time.perf_counter(), a.env_steps
+        stop: list[int] = []
+        restore = _defer_signals(stop)  # Ctrl-C / SIGTERM take effect between platoon steps only
         try:
             while a.env_steps < target:
+                if stop:
+                    raise Terminated() if stop[0] == signal.SIGTERM else KeyboardInterrupt()
                 if self.run is None:
                     self._new_episode()
                 before = a.env_steps
@@ -267,6 +272,7 @@ class Trainer:
             self.save()
             raise
         finally:
+            restore()
             bar.close()
             if writer is not None:
                 writer.close()
@@ -312,6 +318,25 @@ class Trainer:
                 "episodes": self.episodes, "wall_s": round(self.wall_s, 2), "finished": now_iso(),
                 "fit_events": len(self.fit_events), "eval_events": [e.event_id for e in self.eval_events],
                 "last_eval": self.log[-1] if self.log else None}
+
+
+def _defer_signals(stop: list[int]) -> Any:
+    """Turn SIGINT/SIGTERM into a flag (appended to ``stop``) until the returned restore function is called.
+
+    A signal in the middle of a platoon step would leave some AV transitions of that step unstored; deferring it
+    to the step boundary keeps the checkpoint consistent, so ``--resume`` continues exactly.
+    """
+    try:
+        old = {s: signal.signal(s, lambda signum, frame: stop.append(signum)) for s in (signal.SIGINT,
+                                                                                       signal.SIGTERM)}
+    except ValueError:  # not the main thread: leave signals alone
+        return lambda: None
+
+    def restore() -> None:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+    return restore
 
 
 def _tb_writer(path: Path) -> Any:
