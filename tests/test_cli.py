@@ -160,3 +160,21 @@ def test_bad_policy_file_exit_2_nothing_written(tmp_path, capsys, monkeypatch):
             assert code == 2, (name, controller, err)
             assert str(path) in err and re.search(pattern, err), (name, err)
             assert not out.exists() or not any(out.rglob("*.csv")), name
+
+
+def test_scenarios_data_info_and_compare_commands(tmp_path, capsys):
+    assert main(["scenarios"]) == 0
+    assert capsys.readouterr().out.split() == [
+        "HHHA", "HHAH", "HHAA", "HAHH", "HAHA", "HAAH", "HAAA", "AHHH", "AHHA", "AHAH", "AHAA", "AAHH", "AAHA", "AAAH",
+        "AAAA"]
+    assert main(["data", "info"]) == 0
+    out = capsys.readouterr().out
+    assert "475 events" in out and "test: 143" in out and "train: 332" in out
+    for c in ("cacc", "td3"):
+        assert main(["experiment", "--controller", c, "--scenario", "HAAA,AAAA", "--events", "2", "--out",
+                     str(tmp_path / c), "--no-progress"]) == 0
+    capsys.readouterr()
+    md = tmp_path / "cmp.md"
+    assert main(["compare", str(tmp_path / "cacc"), str(tmp_path / "td3"), "--out", str(md)]) == 0
+    rows = [ln for ln in md.read_text().splitlines() if ln.startswith("| cacc") or ln.startswith("| td3")]
+    assert len(rows) == 2 and all("| 4 | 2 | 4 |" in r for r in rows)  # 4 followers, 2 scenarios, 4 runs
