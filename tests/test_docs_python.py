@@ -8,9 +8,9 @@ import sys
 from pathlib import Path
 
 import pytest
-from test_cli import ngsim_frame
 
 from akhcfs_sumo.paths import REPO_ROOT
+from test_cli import ngsim_frame
 
 BLOCKS = [(md.name, i, code) for md in sorted((REPO_ROOT / "docs").glob("*.md"))
           for i, code in enumerate(re.findall(r"```python\n(.*?)```", md.read_text(), re.S))]
