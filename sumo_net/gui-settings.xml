@@ -9,5 +9,4 @@
         <vehicles vehicleMode="0" vehicleQuality="2" showBlinker="1" vehicleSize.minSize="1" vehicleSize.exaggeration="1" vehicleSize.constantSize="0"
                   vehicleName_show="1" vehicleName_size="9.00" vehicleName_color="255,255,0" vehicleName_constantSize="0"/>
     </scheme>
-    <delay value="50"/>
 </viewsettings>

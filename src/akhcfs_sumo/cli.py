@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -106,6 +107,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
 def cmd_gui(args: argparse.Namespace) -> int:
     """Open sumo-gui on one run (same code path as the headless run)."""
+    import time
+
     from akhcfs_sumo.controllers import make_controller
     from akhcfs_sumo.scenarios import parse_scenario
     from akhcfs_sumo.sim.cosim import SumoPlatoon
@@ -116,7 +119,8 @@ def cmd_gui(args: argparse.Namespace) -> int:
     cat = load_data(args.data)
     event = cat[args.event] if args.event else (cat.subset("test")[0] if cat.split_of else cat[0])
     controller = make_controller(args.controller, cfg)
-    backend = SumoPlatoon(cfg, gui=True, extra_args=["--delay", str(args.delay)])
+    # The delay is slept here between steps: sumo-gui's own --delay stalls the libsumo-driven step loop.
+    backend = SumoPlatoon(cfg, gui=True, extra_args=["--delay", "0"])
     shot = Path(args.screenshot) if args.screenshot else None
     if shot is not None:
         shot.parent.mkdir(parents=True, exist_ok=True)
@@ -125,15 +129,19 @@ def cmd_gui(args: argparse.Namespace) -> int:
     def on_step(state: Any) -> None:
         seen["n"] += 1
         backend.center_view(state)
+        if args.delay > 0:
+            time.sleep(args.delay / 1000.0)
         if shot is not None and seen["n"] == max(1, args.steps - 1):
             backend.screenshot(shot)
 
     res = run_event(event, scenario, controller, cfg, seed=args.seed or 0, backend=backend, max_steps=args.steps,
                     on_step=on_step)
-    backend.close()
     print(f"gui: event {event.event_id}, scenario {scenario}, {res.steps} steps, collision: {res.collision}"
-          + (f"; screenshot {shot}" if shot else ""))
-    return 0
+          + (f"; screenshot {shot}" if shot else ""), flush=True)
+    # libsumo's close() of a sumo-gui session can wait for ever on the GUI thread (seen under Xvfb), and there is
+    # nothing left to save: end the process here, which closes the window.
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def cmd_data(args: argparse.Namespace) -> int:
