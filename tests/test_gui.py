@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -23,7 +24,14 @@ def test_gui_run_writes_screenshot(tmp_path: Path):
            "--screenshot", str(shot)]
     if xvfb is not None:
         cmd = [xvfb, "-a", "-s", "-screen 0 1280x800x24", *cmd]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        out, err = p.communicate(timeout=180)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)  # xvfb-run, Xvfb and sumo-gui: leave nothing running
+        out, err = p.communicate()
+        pytest.fail(f"sumo-gui run did not finish in 180 s: {err[-1000:]}")
+    proc = subprocess.CompletedProcess(cmd, p.returncode, out, err)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "30 steps" in proc.stdout
     data = shot.read_bytes()
