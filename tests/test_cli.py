@@ -178,3 +178,18 @@ def test_scenarios_data_info_and_compare_commands(tmp_path, capsys):
     assert main(["compare", str(tmp_path / "cacc"), str(tmp_path / "td3"), "--out", str(md)]) == 0
     rows = [ln for ln in md.read_text().splitlines() if ln.startswith("| cacc") or ln.startswith("| td3")]
     assert len(rows) == 2 and all("| 4 | 2 | 4 |" in r for r in rows)  # 4 followers, 2 scenarios, 4 runs
+
+
+def test_bench_report_renders_live_and_reloaded_results():
+    """RESULTS.md renders from a live result (int keys) and from results.json (str keys) alike."""
+    import json
+
+    from akhcfs_sumo.bench import render_markdown
+    from akhcfs_sumo.paths import REPO_ROOT
+
+    saved = json.loads((REPO_ROOT / "benchmarks" / "results.json").read_text())
+    text = render_markdown(saved)
+    live = json.loads(json.dumps(saved))
+    live["sweep"]["memory"]["at"] = {int(k): v for k, v in live["sweep"]["memory"]["at"].items()}
+    assert render_markdown(live) == text
+    assert "ratio" in text and "Parallel efficiency" in text and "p99" in text

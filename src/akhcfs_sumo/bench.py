@@ -272,6 +272,7 @@ def render_markdown(res: dict[str, Any]) -> str:
                 lines.append(f"| {c} | {r['runs']} | {r['runs_per_min']:,} | {r['runs_per_min_per_core']:,} | "
                              f"{r['steps_per_s_per_core']:,} |")
         e, pj, m = w["parallel_efficiency"], w["projection"], w["memory"]
+        at = {str(k): v for k, v in m["at"].items()}  # int keys in a live run, str keys after JSON
         lines += ["", f"Parallel efficiency ({e['controller']}, {e['runs']} runs): T1 = {e['t1_s']} s, T2 = "
                       f"{e['t2_s']} s, efficiency T1 / (2 T2) = {e['efficiency']} (target >= 0.85).", "",
                   f"Projected paper-scale evaluation ({pj['steps_per_controller']:,} steps per controller, "
@@ -280,9 +281,9 @@ def render_markdown(res: dict[str, Any]) -> str:
                   + f"; all four {pj['total_h']} h ({pj['core_h']} core-h); TD3 + HCFS + AK-HCFS "
                   f"{round(sum(v for k, v in pj['per_controller_h'].items() if k != 'cacc'), 3)} h (target < 1 h).",
                   "", f"Memory per worker over a {m['runs']}-run sweep ({m['controller']}, {m['workers']} workers, "
-                      f"no worker recycling): RSS {m['at']['100']['rss_mb']} MB at 100 runs, "
-                      f"{m['at']['1000']['rss_mb']} MB at 1000 runs; peak {m['at']['100']['peak_rss_mb']} / "
-                      f"{m['at']['1000']['peak_rss_mb']} MB (flat: {m['flat']})."]
+                      f"no worker recycling): RSS {at['100']['rss_mb']} MB at 100 runs, "
+                      f"{at['1000']['rss_mb']} MB at 1000 runs; peak {at['100']['peak_rss_mb']} / "
+                      f"{at['1000']['peak_rss_mb']} MB (flat: {m['flat']})."]
     return "\n".join(lines) + "\n"
 
 
