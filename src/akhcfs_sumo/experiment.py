@@ -11,8 +11,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,18 +47,11 @@ class ExperimentSpec:
 
 
 def write_atomic(path: Path, text: str) -> None:
-    """Write text to ``path`` atomically (same-folder temp file, fsync, rename)."""
+    """Write text to ``path`` atomically (same-folder temp file, fsync, rename); creates the folder."""
+    from akhcfs_sumo.data.events import _atomic_write_bytes
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    _atomic_write_bytes(path, text.encode())
 
 
 def run_key(controller: str, scenario: str, event_id: str, seed: int, cfg_hash: str) -> str:

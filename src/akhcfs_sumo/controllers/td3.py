@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -45,16 +44,13 @@ def save_policy(path: str | Path, weights: list[np.ndarray], biases: list[np.nda
         "obs_scale": list(OBS_SCALE), "act_low": float(act_low), "act_high": float(act_high),
         "meta_json": json.dumps(meta, sort_keys=True, default=str),
     }
-    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(payload, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    import io
+
+    from akhcfs_sumo.data.events import _atomic_write_bytes
+
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    _atomic_write_bytes(p, buf.getvalue())
     return p
 
 
