@@ -129,15 +129,19 @@ def _blocks(v: np.ndarray, k: int) -> np.ndarray:
     return v[: n * k].reshape(n, k).mean(axis=1)
 
 
+def _overlaps(n: int, m: int, lags: range, min_n: int):
+    """(lag, lo, hi, overlap) of series a (length n) against b (length m) shifted by each lag, overlap >= min_n."""
+    for lag in lags:
+        lo, hi = max(0, lag), min(n, m + lag)
+        if hi - lo >= min_n:
+            yield lag, lo, hi, hi - lo
+
+
 def _fine(va: np.ndarray, vb: np.ndarray, lags: range, min_n: int) -> tuple[float, int, int, float]:
     """Best (rmse, lag, overlap, std) of ``va[i]`` vs ``vb[i - lag]`` over ``lags`` with overlap >= min_n."""
     best_r, best_lag, best_c = np.inf, 0, 0
     n, m = va.shape[0], vb.shape[0]
-    for lag in lags:
-        lo, hi = max(0, lag), min(n, m + lag)
-        c = hi - lo
-        if c < min_n:
-            continue
+    for lag, lo, hi, c in _overlaps(n, m, lags, min_n):
         d = va[lo:hi] - vb[lo - lag:hi - lag]
         r = float(np.sqrt(np.dot(d, d) / c))
         if r < best_r:
@@ -155,11 +159,7 @@ def _fine_pair(va: np.ndarray, vb: np.ndarray, ga: np.ndarray, gb: np.ndarray, l
     best = (np.inf, np.inf, 0, 0, 0.0)
     best_j = np.inf
     n, m = va.shape[0], vb.shape[0]
-    for lag in lags:
-        lo, hi = max(0, lag), min(n, m + lag)
-        c = hi - lo
-        if c < min_n:
-            continue
+    for lag, lo, hi, c in _overlaps(n, m, lags, min_n):
         dv = va[lo:hi] - vb[lo - lag:hi - lag]
         dg = ga[lo:hi] - gb[lo - lag:hi - lag]
         mv, mg = float(np.dot(dv, dv) / c), float(np.dot(dg, dg) / c)
