@@ -28,7 +28,7 @@ SCENARIOS = ["AAAA", "HAAA", "AHHA"]
 def sweep(tmp_path_factory, catalogue):
     """hcfs with a weak brake (a_bound 1.2 m/s^2, so it collides on the first event) and td3, 4 test events and 2
     stress events (one avoidable, one not) in 3 scenarios."""
-    from akhcfs_sumo.cli import build_config
+    from akhcfs_sumo.config import build_config
     from akhcfs_sumo.stress import braking_event
 
     test = list(catalogue.subset("test"))

@@ -397,7 +397,7 @@ def test_one_and_two_workers_give_identical_tables(tmp_path, catalogue):
 
 @pytest.mark.slow
 def test_companion_windows_of_collisions(tmp_path, catalogue):
-    from akhcfs_sumo.cli import build_config
+    from akhcfs_sumo.config import build_config
 
     ev = catalogue["emd:1350-1346:0"]
     weak = {"hcfs": ["av.a_bound=1.2"]}  # an AV that cannot brake hard enough collides on this event

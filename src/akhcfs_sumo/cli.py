@@ -8,47 +8,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from akhcfs_sumo.config import build_config
+from akhcfs_sumo.data.build import load_data
 from akhcfs_sumo.errors import ConfigError, Terminated, UserError
 from akhcfs_sumo.paths import CONTROLLERS_DIR, DEFAULT_CATALOGUE, DEFAULT_SHARED, EXPERIMENTS_DIR
-
-
-def deep_merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
-    """Recursively merge mapping ``extra`` into a copy of ``base``."""
-    out = dict(base)
-    for k, v in extra.items():
-        out[k] = deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
-def build_config(controller: str | None, config_path: str | None, overrides: list[str]) -> Any:
-    """Config = experiments/default.yaml + controllers/<controller>.yaml + --config FILE + --set overrides."""
-    from akhcfs_sumo.config import Config, apply_overrides, from_dict, read_yaml
-
-    data: dict[str, Any] = {}
-    default = EXPERIMENTS_DIR / "default.yaml"
-    if default.is_file():
-        data = read_yaml(default)
-    if controller:
-        cpath = CONTROLLERS_DIR / f"{controller}.yaml"
-        if cpath.is_file():  # Config sections, plus `train` (make train) and `controller` (its options)
-            cdata = {k: v for k, v in read_yaml(cpath).items() if k not in ("train", "controller")}
-            data = deep_merge(data, cdata)
-    if config_path:
-        data = deep_merge(data, read_yaml(config_path))
-    return from_dict(Config, apply_overrides(data, overrides))
-
-
-def load_data(path: str | None) -> Any:
-    """The event catalogue: the shipped one by default, else a user's file or folder (``--data``)."""
-    from akhcfs_sumo.data.events import load_catalogue
-
-    if path is None:
-        return load_catalogue(DEFAULT_CATALOGUE)
-    try:
-        from akhcfs_sumo.data.build import load_events
-    except ImportError:  # pragma: no cover - the data layer always ships load_events
-        return load_catalogue(path)
-    return load_events(path)
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:

@@ -13,6 +13,7 @@ import hashlib
 import json
 import types
 import typing
+from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
@@ -20,6 +21,7 @@ from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
 import yaml
 
 from akhcfs_sumo.errors import ConfigError
+from akhcfs_sumo.paths import CONTROLLERS_DIR, EXPERIMENTS_DIR
 
 
 @dataclass(frozen=True)
@@ -288,6 +290,33 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
             node = nxt
         node[keys[-1]] = value
     return out
+
+
+def deep_merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    """Recursively merge mapping ``extra`` into a copy of ``base``."""
+    out = dict(base)
+    for k, v in extra.items():
+        out[k] = deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def build_config(controller: str | None, config_path: str | None = None, overrides: Sequence[str] = ()) -> Config:
+    """The one run configuration: experiments/default.yaml + controllers/<controller>.yaml + ``config_path`` + overrides.
+
+    The controller's YAML contributes every section except ``train`` (read by ``make train``) and ``controller``.
+    """
+    data: dict[str, Any] = {}
+    default = EXPERIMENTS_DIR / "default.yaml"
+    if default.is_file():
+        data = read_yaml(default)
+    if controller:
+        cpath = CONTROLLERS_DIR / f"{controller}.yaml"
+        if cpath.is_file():  # Config sections, plus `train` (make train) and `controller` (its options)
+            cdata = {k: v for k, v in read_yaml(cpath).items() if k not in ("train", "controller")}
+            data = deep_merge(data, cdata)
+    if config_path:
+        data = deep_merge(data, read_yaml(config_path))
+    return from_dict(Config, apply_overrides(data, list(overrides)))
 
 
 def load_config(path: str | Path | None = None, overrides: list[str] | None = None,

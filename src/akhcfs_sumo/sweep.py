@@ -843,7 +843,7 @@ def _run_tasks(tasks: Sequence[Task], *, backend: str, workers: int, settings: W
 
 def default_cfg_for(controller: str) -> Config:
     """experiments/default.yaml + controllers/<controller>.yaml (the configuration ``akhcfs experiment`` uses)."""
-    from akhcfs_sumo.cli import build_config
+    from akhcfs_sumo.config import build_config
 
     return build_config(controller, None, [])
 
@@ -1292,7 +1292,8 @@ def add_evaluate_parser(sub: Any) -> argparse.ArgumentParser:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """``akhcfs evaluate``: validate everything, run the sweep, print the summary; 1 if runs failed."""
-    from akhcfs_sumo.cli import build_config, load_data
+    from akhcfs_sumo.config import build_config
+    from akhcfs_sumo.data.build import load_data
     from akhcfs_sumo.experiment import select_events
     from akhcfs_sumo.paths import DEFAULT_CATALOGUE, EXPERIMENTS_DIR
     from akhcfs_sumo.scenarios import expand_scenarios

@@ -25,6 +25,7 @@ import pandas as pd
 from akhcfs_sumo.data import dedup, ngsim, sources, split
 from akhcfs_sumo.data.events import EVENTS_CSV, Catalogue, Event, load_catalogue, save_catalogue
 from akhcfs_sumo.errors import DataError
+from akhcfs_sumo.paths import DEFAULT_CATALOGUE
 
 BUILD_FORMAT = 1
 """Version of the build recipe recorded in the manifest (bump when the recipe changes)."""
@@ -283,6 +284,13 @@ def _csv_header(path: Path) -> list[str]:
     except (OSError, EOFError) as exc:
         raise DataError(f"{path}: cannot read ({_one_line(exc)})") from None
     return [t.strip().strip('"').lower() for t in re.split(r"[,\s]+", first.strip()) if t.strip()]
+
+
+def load_data(path: str | Path | None) -> Catalogue:
+    """The event catalogue of every command: the shipped one by default, else a user's file or folder (``--data``)."""
+    if path is None:
+        return load_catalogue(DEFAULT_CATALOGUE)
+    return load_events(path)
 
 
 def load_events(path: str | Path, *, units: Literal["ft", "m"] = "ft",
