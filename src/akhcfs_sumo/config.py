@@ -301,7 +301,7 @@ def deep_merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
 
 
 def build_config(controller: str | None, config_path: str | None = None, overrides: Sequence[str] = ()) -> Config:
-    """The one run configuration: experiments/default.yaml + controllers/<controller>.yaml + ``config_path`` + overrides.
+    """The one run configuration: default.yaml + controllers/<controller>.yaml + ``config_path`` + overrides.
 
     The controller's YAML contributes every section except ``train`` (read by ``make train``) and ``controller``.
     """
