@@ -33,11 +33,11 @@ help:
 	@echo "make train [RESUME=1]                                      train and ship the TD3 policy"
 	@echo "make bench | lint | setup | net | data"
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet "$(TORCH)"
-	$(PY) -m pip install --quiet -e '.[dev,fast]'
+	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
 setup: $(STAMP)
@@ -48,8 +48,10 @@ test: $(VENV)/.extras
 test-fast: $(STAMP)
 	$(PY) -m pytest -m "not slow" $(PYTEST_ARGS)
 
+# ruff, then the type check: mypy reads mypy.ini at the repository root, whose `files` decide what is checked.
 lint: $(STAMP)
-	$(VENV)/bin/ruff check src tests $(wildcard benchmarks)
+	$(VENV)/bin/ruff check src tests setup.py $(wildcard benchmarks)
+	$(VENV)/bin/mypy
 
 experiment: $(STAMP)
 	$(AKHCFS) experiment --scenario $(SCENARIO) --controller $(CONTROLLER) --split $(SPLIT) \
@@ -65,7 +67,7 @@ train: $(STAMP)
 
 # Tests and benchmarks also use Ray (sweep backend) and Stable-Baselines3 (throughput reference): install once.
 $(VENV)/.extras: $(STAMP)
-	$(PY) -m pip install --quiet -e '.[dev,fast,sb3,ray]'
+	$(PY) -m pip install --quiet -e '.[dev,sb3,ray]'
 	touch $(VENV)/.extras
 
 bench: $(VENV)/.extras
@@ -86,4 +88,4 @@ data: $(STAMP)
 	$(AKHCFS) data build
 
 clean:
-	rm -rf .pytest_cache .ruff_cache experiments/results/tmp*
+	rm -rf .pytest_cache .ruff_cache .mypy_cache build dist experiments/results/tmp*

@@ -2,24 +2,50 @@
 
 from __future__ import annotations
 
+import json
+import os
 import platform
 import subprocess
 from datetime import datetime, timezone
-from importlib import metadata
+from importlib import metadata, resources
 from typing import Any
 
-from akhcfs_sumo.paths import REPO_ROOT
+from akhcfs_sumo.paths import IN_CHECKOUT, PACKAGE, REPO_ROOT
+
+BUILD_INFO = "_build_info.json"
+"""written into the wheel by the build hook (``setup.py``): ``version``, ``git_commit``, ``git_describe``"""
+
+
+def build_info() -> dict[str, Any]:
+    """The installed wheel's build record (empty in a checkout, or when the wheel was built without git)."""
+    f = resources.files(PACKAGE).joinpath(BUILD_INFO)
+    try:
+        info = json.loads(f.read_text()) if f.is_file() else {}
+    except (OSError, ValueError):
+        return {}
+    return info if isinstance(info, dict) else {}
+
+
+def _git_describe() -> str | None:
+    """``git describe --always --dirty --abbrev=12`` of the checkout (no optional locks taken), None if it fails."""
+    try:
+        out = subprocess.run(["git", "--no-optional-locks", "-C", str(REPO_ROOT), "describe", "--always", "--dirty",
+                              "--abbrev=12"], capture_output=True, text=True, timeout=10, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else None
 
 
 def code_version() -> str:
-    """``git describe --always --dirty`` of the repository, or the package version outside a checkout."""
-    try:
-        out = subprocess.run(["git", "-C", str(REPO_ROOT), "describe", "--always", "--dirty", "--abbrev=12"],
-                             capture_output=True, text=True, timeout=10, check=False)
-        if out.returncode == 0 and out.stdout.strip():
-            return out.stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        pass
+    """The version of the running code, as every result records it.
+
+    In a checkout: ``git describe --always --dirty --abbrev=12`` of the repository. Installed: the ``git describe``
+    of the checkout the wheel was built from (``_build_info.json``). Otherwise ``v<package version>``, or
+    ``unknown``.
+    """
+    described = _git_describe() if IN_CHECKOUT else build_info().get("git_describe")
+    if described:
+        return str(described)
     try:
         return "v" + metadata.version("akhcfs-sumo")
     except metadata.PackageNotFoundError:
@@ -39,8 +65,6 @@ def versions() -> dict[str, str]:
 
 def machine() -> dict[str, Any]:
     """A short description of this machine."""
-    import os
-
     cpu = platform.processor() or platform.machine()
     try:
         with open("/proc/cpuinfo") as f:

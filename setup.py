@@ -1,0 +1,135 @@
+"""Build hook: puts copies of the repository's resource folders and the build's git version into the wheel.
+
+The repository's top-level folders stay the canonical sources (``sumo_net/``, ``controllers/``, ``experiments/``,
+``data/catalogue/``). ``build_py`` copies what a run needs (:data:`RESOURCES`) to ``akhcfs_sumo/_resources/<folder>``
+in the build tree and writes ``akhcfs_sumo/_build_info.json`` (git commit and ``git describe`` of the source
+checkout), which ``akhcfs_sumo.paths`` and ``akhcfs_sumo.provenance`` read through ``importlib.resources`` once
+installed. An editable install builds no copies: the package then reads the repository folders and asks git.
+``sdist`` writes the version to ``akhcfs_build_info.json`` at the top of the source tarball, so that a wheel built
+from the sdist (``python -m build``) still records the commit. Everything else is declared in ``pyproject.toml``.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+from typing import Any
+
+from setuptools import setup
+from setuptools.command.build_py import build_py
+from setuptools.command.sdist import sdist
+
+HERE = Path(__file__).resolve().parent
+PACKAGE = "akhcfs_sumo"
+RESOURCES_DIR = "_resources"
+"""folder inside the package that holds the copies"""
+BUILD_INFO = "_build_info.json"
+"""file inside the package that records the build's version"""
+SDIST_BUILD_INFO = "akhcfs_build_info.json"
+"""file at the top of an sdist that hands the version on to the wheel built from it"""
+RESOURCES: dict[str, tuple[str, ...]] = {
+    # the network (sources and built net), routes, vehicle types, sumocfg, GUI view
+    "sumo_net": ("*.xml", "*.sumocfg", "*.netccfg"),
+    # controller configs and the shipped policy (not the training log, record or learning curve)
+    "controllers": ("*.yaml", "td3_policy.pt"),
+    # the default configuration (not the committed results or the ablation script)
+    "experiments": ("default.yaml",),
+    # the shipped event catalogue with its manifest and split
+    "data/catalogue": ("*.csv", "*.npz", "*.json"),
+}
+"""source folder (relative to the repository root) -> file patterns copied into the wheel; MANIFEST.in lists the same"""
+
+
+def resource_files(root: Path) -> list[tuple[Path, str]]:
+    """``(source file, path under _resources)`` for every shipped resource; an error if a pattern matches nothing."""
+    out: list[tuple[Path, str]] = []
+    for folder, patterns in RESOURCES.items():
+        for pattern in patterns:
+            found = sorted(p for p in (root / folder).glob(pattern) if p.is_file())
+            if not found:
+                raise FileNotFoundError(f"{root / folder}: no file matches {pattern!r} (a resource of the wheel)")
+            out.extend((p, f"{folder}/{p.name}") for p in found)
+    return out
+
+
+def _git(root: Path, *args: str) -> str | None:
+    """Output of one git command in ``root`` (without taking optional locks), or None if it fails."""
+    try:
+        res = subprocess.run(["git", "--no-optional-locks", "-C", str(root), *args], capture_output=True, text=True,
+                             timeout=30, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return res.stdout.strip() if res.returncode == 0 and res.stdout.strip() else None
+
+
+def git_version(root: Path) -> dict[str, str] | None:
+    """Commit and ``git describe --always --dirty --abbrev=12`` of ``root`` if it is the top of a git checkout."""
+    top = _git(root, "rev-parse", "--show-toplevel")
+    if top is None or Path(top).resolve() != root.resolve():
+        return None  # not a checkout, or a folder inside some other repository
+    commit, describe = _git(root, "rev-parse", "HEAD"), _git(root, "describe", "--always", "--dirty", "--abbrev=12")
+    if commit is None or describe is None:
+        return None
+    return {"git_commit": commit, "git_describe": describe}
+
+
+def build_info(root: Path, version: str) -> dict[str, Any]:
+    """What ``_build_info.json`` records: the checkout's git version, else the one an sdist carries, else none."""
+    info: dict[str, Any] = {"version": version, "git_commit": None, "git_describe": None}
+    git = git_version(root)
+    if git is None and (root / SDIST_BUILD_INFO).is_file():
+        git = json.loads((root / SDIST_BUILD_INFO).read_text())
+    if git:
+        info.update({k: git.get(k) for k in ("git_commit", "git_describe")})
+    return info
+
+
+class BuildPyWithResources(build_py):
+    """``build_py`` that also copies the resources and writes the build info (not in editable mode)."""
+
+    def run(self) -> None:
+        """Build the Python files, then add the resource copies and the build info to the build tree."""
+        super().run()
+        if not self.editable_mode:
+            self._add_resources()
+
+    def _targets(self) -> list[tuple[Path, Path]]:
+        base = Path(self.build_lib) / PACKAGE
+        return [(src, base / RESOURCES_DIR / rel) for src, rel in resource_files(HERE)]
+
+    def _add_resources(self) -> None:
+        base = Path(self.build_lib) / PACKAGE
+        shutil.rmtree(base / RESOURCES_DIR, ignore_errors=True)  # no stale copies from an earlier build
+        for src, dst in self._targets():
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, dst)
+        info = build_info(HERE, self.distribution.get_version())
+        (base / BUILD_INFO).write_text(json.dumps(info, indent=2, sort_keys=True) + "\n")
+
+    def get_outputs(self, include_bytecode: bool = True) -> list[str]:
+        """The built files, the resource copies and the build info included."""
+        outs = list(super().get_outputs(include_bytecode))
+        if not self.editable_mode:
+            outs += [str(dst) for _, dst in self._targets()]
+            outs.append(str(Path(self.build_lib) / PACKAGE / BUILD_INFO))
+        return outs
+
+
+class SdistWithBuildInfo(sdist):
+    """``sdist`` that records the checkout's git version in the tarball (see :data:`SDIST_BUILD_INFO`)."""
+
+    def make_release_tree(self, base_dir: str, files: list[str]) -> None:
+        """Lay out the sdist tree, then write the git version beside ``setup.py``."""
+        super().make_release_tree(base_dir, files)
+        git = git_version(HERE)
+        if git is None and (HERE / SDIST_BUILD_INFO).is_file():  # an sdist rebuilt from an sdist
+            git = json.loads((HERE / SDIST_BUILD_INFO).read_text())
+        if git:
+            target = Path(base_dir) / SDIST_BUILD_INFO
+            target.unlink(missing_ok=True)  # may be a hard link to the source file
+            target.write_text(json.dumps(git, indent=2, sort_keys=True) + "\n")
+
+
+setup(cmdclass={"build_py": BuildPyWithResources, "sdist": SdistWithBuildInfo})
