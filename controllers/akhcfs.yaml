@@ -1,6 +1,6 @@
-# AK-HCFS (Section 3.2). `controller` holds akhcfs_sumo.controllers.akhcfs.AKHCFSConfig; the other sections,
+# AK-HCFS (Section 3.2). `akhcfs` holds akhcfs_sumo.config.AKHCFSConfig; the other sections,
 # if any, are merged into the run configuration. Every open choice is explained in docs/paper_readings.md.
-controller:
+akhcfs:
   horizon: 10                 # M [steps] (R21)
   gamma: 0.99                 # Eq. (17) sums and Eq. (21) back-propagation
   q_measure: 0.01             # Pseudo-code 3

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import types
 import typing
 from collections.abc import Sequence
@@ -117,6 +118,63 @@ class RewardConfig:
 
 
 @dataclass(frozen=True)
+class PolicyConfig:
+    """Which trained actor the TD3-based controllers (td3, hcfs, akhcfs) load."""
+
+    path: str = ""
+    """policy file; empty: ``AKHCFS_TD3_POLICY`` if set, else the shipped controllers/td3_policy.pt"""
+    actor_hidden: tuple[int, ...] = ()
+    """hidden layer widths the file must have (from controllers/td3.yaml ``train.td3.actor_hidden``); () = any"""
+
+
+@dataclass(frozen=True)
+class AKHCFSConfig:
+    """AK-HCFS parameters (``controllers/akhcfs.yaml``, section ``akhcfs``); paper_readings R20-R23."""
+
+    horizon: int = 10
+    """M, the maximum prediction step of Pseudo-code 2 [steps]; paper_readings R21"""
+    gamma: float = 0.99
+    """discount of the lookahead sums (Eq. 17) and of MCTS back-propagation (Eq. 21) [-]"""
+    q_measure: float = 0.01
+    """process noise covariance Q_measure (Pseudo-code 3)"""
+    r_measure: float = 0.01
+    """initial measurement noise covariance R_measure (Pseudo-code 3)"""
+    a1: float = 1.0
+    """initial accumulated error A_1 (Pseudo-code 3)"""
+    kalman_iterations: Literal["n_minus_1", "loop_literal"] = "n_minus_1"
+    """P_N = the N-th term (N-1 updates, as the text says) or the literal `while kal_n < N-1` loop; R20"""
+    r_actions: tuple[float, ...] = (1e-4, 1e-3, 1e-2, 1e-1, 1.0)
+    """the MCTS action set: candidate measurement noises R; R22"""
+    mcts_iterations: int = 1000
+    """MCTS iterations per decision (Section 3.2 B)"""
+    mcts_c: float = 7.0
+    """UCB1 exploration constant C (Eq. 21)"""
+    mcts_c_decay: float = 0.995
+    """C is multiplied by this after every greedy selection (Pseudo-code 4 line 7)"""
+    mcts_random: float = 0.1
+    """probability of a random child instead of the UCB1 choice (Pseudo-code 4 line 5)"""
+    mcts_reward: Literal["full", "jerk"] = "full"
+    """node reward: the full Eq. (15) or only the comfort term built on the jerk of Eq. (10); R23"""
+    mcts_depth: Literal["N", "M"] = "N"
+    """a node is terminal at the Nth predicted step (Pseudo-code 4 'Get state, N') or at the Mth; R21"""
+    trace_decisions: bool = False
+    """record N, P_N, R, H, a_TD3, a_CACC and the command of every decision (RunResult.extras['decisions'])"""
+
+    def __post_init__(self) -> None:
+        """Range checks (ConfigError naming the key)."""
+        if self.horizon < 1:
+            raise ConfigError(f"config key 'akhcfs.horizon': must be >= 1, got {self.horizon}")
+        if self.mcts_iterations < 1:
+            raise ConfigError(f"config key 'akhcfs.mcts_iterations': must be >= 1, got {self.mcts_iterations}")
+        if not self.r_actions or any(not (r > 0 and math.isfinite(r)) for r in self.r_actions):
+            raise ConfigError(f"config key 'akhcfs.r_actions': positive finite values, got {self.r_actions}")
+        if not 0.0 < self.gamma <= 1.0:
+            raise ConfigError(f"config key 'akhcfs.gamma': must be in (0, 1], got {self.gamma}")
+        if not 0.0 <= self.mcts_random <= 1.0:
+            raise ConfigError(f"config key 'akhcfs.mcts_random': must be in [0, 1], got {self.mcts_random}")
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything a co-simulation run needs besides the event, the scenario and the controller."""
 
@@ -132,6 +190,10 @@ class Config:
     """CACC gains (Eqs. 3-5)"""
     reward: RewardConfig = field(default_factory=RewardConfig)
     """reward (Eqs. 8-15)"""
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    """the trained TD3 actor of the td3, hcfs and akhcfs controllers"""
+    akhcfs: AKHCFSConfig = field(default_factory=AKHCFSConfig)
+    """AK-HCFS (Section 3.2; controllers/akhcfs.yaml)"""
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (for YAML/JSON records)."""
@@ -303,16 +365,22 @@ def deep_merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
 def build_config(controller: str | None, config_path: str | None = None, overrides: Sequence[str] = ()) -> Config:
     """The one run configuration: default.yaml + controllers/<controller>.yaml + ``config_path`` + overrides.
 
-    The controller's YAML contributes every section except ``train`` (read by ``make train``) and ``controller``.
+    The controller's YAML contributes every section except ``train`` (read by ``make train``); the trained
+    actor's size comes from controllers/td3.yaml.
     """
     data: dict[str, Any] = {}
     default = EXPERIMENTS_DIR / "default.yaml"
     if default.is_file():
         data = read_yaml(default)
+    td3_yaml = CONTROLLERS_DIR / "td3.yaml"
+    if td3_yaml.is_file():  # the size of the trained actor, declared once by the training configuration
+        hidden = ((read_yaml(td3_yaml).get("train") or {}).get("td3") or {}).get("actor_hidden")
+        if isinstance(hidden, list):
+            data = deep_merge(data, {"policy": {"actor_hidden": hidden}})
     if controller:
         cpath = CONTROLLERS_DIR / f"{controller}.yaml"
-        if cpath.is_file():  # Config sections, plus `train` (make train) and `controller` (its options)
-            cdata = {k: v for k, v in read_yaml(cpath).items() if k not in ("train", "controller")}
+        if cpath.is_file():  # Config sections (e.g. `cacc`, `akhcfs`), plus `train` (read by make train)
+            cdata = {k: v for k, v in read_yaml(cpath).items() if k != "train"}
             data = deep_merge(data, cdata)
     if config_path:
         data = deep_merge(data, read_yaml(config_path))

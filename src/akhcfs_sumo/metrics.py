@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from akhcfs_sumo.config import Config
-from akhcfs_sumo.mdp import reward_terms, ttc
+from akhcfs_sumo.mdp import reward_array, reward_params, ttc_array
 from akhcfs_sumo.sim.run import RunResult
 
 METRIC_COLUMNS = ["follower", "kind", "collision", "collision_step", "min_gap", "mean_ttc", "n_ttc_steps",
@@ -36,8 +36,8 @@ def follower_metrics(result: RunResult, cfg: Config) -> list[dict[str, Any]]:
     dv = tr.v[:, :-1] - tr.v[:, 1:]  # v_front - v_ego
     dv0 = tr.v[:, :1] - tr.v[:, 1:]  # v_head - v_ego
     jerk = np.diff(tr.a, axis=0) / tr.dt  # (T-1, n): Eq. (10), a[0] = 0 is a_perform_{-1}
-    terms = reward_terms(gaps[1:], dv[1:], tr.v[1:, 1:], dv0[1:], jerk[:, 1:], cfg.reward, cfg.av.a_bound, tr.dt)
-    t = np.asarray(ttc(gaps, dv))
+    terms = reward_array(gaps[1:], dv[1:], tr.v[1:, 1:], dv0[1:], jerk[:, 1:], reward_params(cfg))
+    t = ttc_array(gaps, dv)
     rows = []
     for j in range(n - 1):
         i = j + 1
@@ -46,8 +46,7 @@ def follower_metrics(result: RunResult, cfg: Config) -> list[dict[str, Any]]:
         v = tr.v[:, i]
         moving = v > 1.0
         thw = gaps[moving, j] / v[moving]
-        hit = result.collision and result.collision_pair is not None and result.collision_pair[0].startswith(
-            f"f{i}_")
+        hit = result.collision and result.collision_follower == i
         rows.append({
             "follower": i,
             "kind": "A" if tr.is_av[i] else "H",

@@ -43,7 +43,7 @@ import numpy as np
 
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.data.events import Event
-from akhcfs_sumo.vehicles.lag import lag_step
+from akhcfs_sumo.vehicles.lag import lag_params, lag_step
 
 if TYPE_CHECKING:
     from akhcfs_sumo.sim.run import RunResult, Trace
@@ -146,13 +146,13 @@ def full_brake(x0: float, v0: float, a0: float, n_steps: int, cfg: Config) -> tu
     Row 0 is the given state; each step is :func:`~akhcfs_sumo.vehicles.lag.lag_step` then
     ``x_{k+1} = x_k + dt v_{k+1}`` (exactly how an AV moves in the co-simulation).
     """
-    dt, av = cfg.sim.dt, cfg.av
+    dt, lag = cfg.sim.dt, lag_params(cfg)
     xs = np.empty(n_steps + 1)
     vs = np.empty(n_steps + 1)
     x, v, a = float(x0), float(v0), float(a0)
     xs[0], vs[0] = x, v
     for k in range(1, n_steps + 1):
-        v, a = lag_step(v, a, -av.a_bound, av, dt)
+        v, a = lag_step(v, a, -lag.a_bound, lag)
         x += dt * v
         xs[k], vs[k] = x, v
     return xs, vs

@@ -31,10 +31,12 @@ from akhcfs_sumo.config import Config, config_hash
 from akhcfs_sumo.data.events import Catalogue, Event
 from akhcfs_sumo.errors import CheckpointError, ConfigError, Terminated
 from akhcfs_sumo.experiment import write_atomic
-from akhcfs_sumo.mdp import normalised_observation, step_reward
+from akhcfs_sumo.mdp import normalised_observation, reward_params, step_reward
+from akhcfs_sumo.policy import save_policy
 from akhcfs_sumo.provenance import code_version, now_iso, versions
 from akhcfs_sumo.scenarios import mixed_scenarios
-from akhcfs_sumo.sim.run import ModelBackend, PlatoonRun
+from akhcfs_sumo.sim.backend import Backend, make_backend
+from akhcfs_sumo.sim.run import PlatoonRun
 
 
 @dataclass(frozen=True)
@@ -78,9 +80,10 @@ def split_holdout(train: Catalogue, fraction: float, seed: int) -> tuple[list[Ev
 def evaluate_policy(agent: TD3Agent, events: list[Event], scenarios: list[str], cfg: Config) -> dict[str, float]:
     """Noise-free returns of the greedy policy on ``events`` x ``scenarios`` (platoon model)."""
     returns, collisions, steps, jerks = [], 0, 0, []
+    rp, backend = reward_params(cfg), make_backend("model", cfg)
     for ev in events:
         for sc in scenarios:
-            run = PlatoonRun(ev, sc, cfg, ModelBackend(cfg))
+            run = PlatoonRun(ev, sc, cfg, backend)
             st, avs = run.state, run.av_idx
             ret = dict.fromkeys(avs, 0.0)
             cmds = [0.0] * st.n_vehicles
@@ -92,7 +95,7 @@ def evaluate_policy(agent: TD3Agent, events: list[Event], scenarios: list[str], 
                     cmds[i] = float(acts[j])
                 run.step(cmds)
                 for j, i in enumerate(avs):
-                    ret[i] += step_reward(st, i, a_prev[j], cfg.reward, cfg.av.a_bound)
+                    ret[i] += step_reward(st, i, a_prev[j], rp)
                     jerks.append(abs(st.a[i] - a_prev[j]) / st.dt)
                 steps += 1
             collisions += int(run.collision)
@@ -135,7 +138,8 @@ class Trainer:
         self.wall_s = 0.0
         self.best: dict[str, Any] | None = None
         """best held-back evaluation so far: fewest collisions, then highest return (its actor is best_policy.pt)"""
-        self._backend: Any = None
+        self._backend: Backend | None = None
+        self._reward = reward_params(cfg)
         self.hparams = {"train": {k: v for k, v in tcfg.__dict__.items() if k != "td3"}, "td3": td3.to_dict(),
                         "config": cfg.to_dict()}
 
@@ -146,12 +150,9 @@ class Trainer:
         self.run = PlatoonRun(ev, sc, self.cfg, self._make_backend())
         self.ep_return = 0.0
 
-    def _make_backend(self) -> Any:
-        if self.tcfg.backend == "model":
-            return ModelBackend(self.cfg)
-        from akhcfs_sumo.sim.cosim import SumoPlatoon
-
-        self._backend = self._backend or SumoPlatoon(self.cfg)
+    def _make_backend(self) -> Backend:
+        if self._backend is None:
+            self._backend = make_backend(self.tcfg.backend, self.cfg)
         return self._backend
 
     def _platoon_step(self) -> None:
@@ -167,7 +168,7 @@ class Trainer:
             cmds[i] = float(acts[j])
         hit = run.step(cmds)
         for j, i in enumerate(avs):
-            r = step_reward(st, i, a_prev[j], self.cfg.reward, self.cfg.av.a_bound)
+            r = step_reward(st, i, a_prev[j], self._reward)
             self.ep_return += r / len(avs)
             if hit:  # the episode ends in contact: without this, ending early would beat negative rewards
                 r += self.terminal_penalty
@@ -380,8 +381,6 @@ def plot_learning_curve(log: list[dict[str, Any]], path: Path) -> None:
 
 def export_policy(trainer: Trainer, path: Path) -> Path:
     """Write the current actor as a small policy file for the ``td3`` controller."""
-    from akhcfs_sumo.controllers.td3 import save_policy
-
     actor = trainer.agent.export_actor_numpy()
     meta = {**trainer.record(), "exported": now_iso()}
     return save_policy(path, list(actor.weights), list(actor.biases), actor.activation,

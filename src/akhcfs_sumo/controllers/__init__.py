@@ -3,9 +3,10 @@
 One interface (:class:`~akhcfs_sumo.controllers.base.Controller`): ``act(state, ego) -> commanded
 acceleration [m/s^2]``. Controllers never touch SUMO; they see a :class:`~akhcfs_sumo.vehicles.platoon.
 PlatoonState`, so the same object runs in the co-simulation, in the gymnasium environment, in a lookahead
-rollout and in a unit test. Register new ones with :func:`register`.
+rollout and in a unit test. Register new ones with :func:`register` (``controllers/registry.py``).
 """
 
-from akhcfs_sumo.controllers.base import Controller, available, make_controller, register
+from akhcfs_sumo.controllers.base import Controller
+from akhcfs_sumo.controllers.registry import available, make_controller, register
 
 __all__ = ["Controller", "available", "make_controller", "register"]

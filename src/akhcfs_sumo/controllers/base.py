@@ -1,13 +1,11 @@
-"""The controller interface and the registry that maps names (``cacc``, ``td3``, ...) to implementations."""
+"""The controller interface: what an AV commands, given the platoon state (the registry is ``registry.py``)."""
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable
 from typing import Any
 
 from akhcfs_sumo.config import Config
-from akhcfs_sumo.errors import ConfigError
 from akhcfs_sumo.vehicles.platoon import PlatoonState
 
 
@@ -37,41 +35,3 @@ class Controller(ABC):
     def describe(self) -> dict[str, Any]:
         """Parameters worth recording next to the results."""
         return {"name": self.name}
-
-
-_REGISTRY: dict[str, Callable[..., Controller]] = {}
-
-
-def register(name: str) -> Callable[[Callable[..., Controller]], Callable[..., Controller]]:
-    """Class decorator: make a controller available under ``name`` (e.g. ``CONTROLLER=name``)."""
-
-    def deco(factory: Callable[..., Controller]) -> Callable[..., Controller]:
-        _REGISTRY[name] = factory
-        return factory
-
-    return deco
-
-
-def available() -> list[str]:
-    """Names of the registered controllers."""
-    _load_builtin()
-    return sorted(_REGISTRY)
-
-
-def make_controller(name: str, cfg: Config, **options: Any) -> Controller:
-    """Instantiate a registered controller by name; ConfigError naming the allowed names otherwise."""
-    _load_builtin()
-    key = name.strip().lower()
-    if key not in _REGISTRY:
-        raise ConfigError(f"unknown controller {name!r}; available: {', '.join(sorted(_REGISTRY))}")
-    try:
-        return _REGISTRY[key](cfg, **options)
-    except TypeError as exc:
-        if not options:
-            raise
-        raise ConfigError(f"controller {key!r}: unsupported option(s) {sorted(options)} ({exc})") from None
-
-
-def _load_builtin() -> None:
-    """Import the built-in controllers so they register themselves."""
-    from akhcfs_sumo.controllers import akhcfs, cacc, hcfs, td3  # noqa: F401

@@ -5,76 +5,103 @@ Eq. (5) spacing error ``e_k = x_front - x_ego - L - s_0 - t_hw * v_ego`` (``s_0`
 stopped leader; paper_readings R7); Eq. (4) speed reference
 ``v_ref = v_ego + kp * e_k + kd * de_k``; Eq. (3) acceleration ``a_CACC = (v_ref - v_ego) / dT``.
 ``de_k`` is ``v_front - v_ego - t_hw * a_ego`` (analytic derivative of Eq. 5) or ``(e_k - e_{k-1}) / dT``
-(``cacc.e_dot``; paper_readings R7). The command then passes the bound of Eq. (7) and the lag of Eq. (22).
+(``cacc.e_dot``; paper_readings R7). The command is an action of Eq. (7), bounded to +-a_bound (R24), and then
+passes the lag of Eq. (22). These formulas are written only here; the compiled lookahead calls their twins.
 """
 
 from __future__ import annotations
 
-from akhcfs_sumo.config import CACCConfig, Config
-from akhcfs_sumo.controllers.base import Controller, register
+from typing import NamedTuple
+
+from akhcfs_sumo.config import Config
+from akhcfs_sumo.controllers.base import Controller
+from akhcfs_sumo.jit import formula
 from akhcfs_sumo.vehicles.platoon import PlatoonState
 
 
-def cacc_acceleration(gap: float, v_front: float, v_ego: float, a_ego: float, e_prev: float | None,
-                      p: CACCConfig, dt: float, a_bound: float = 3.0) -> tuple[float, float]:
-    """CACC command from the ego's gap, speeds and acceleration.
+class CACCParams(NamedTuple):
+    """The CACC gains (Eqs. 3-5) as the formulas read them."""
 
-    Args:
-        gap: bumper-to-bumper gap ``x_front - x_ego - L`` [m].
-        v_front: speed of the preceding vehicle [m/s].
-        v_ego: ego speed [m/s].
-        a_ego: ego performed acceleration [m/s^2].
-        e_prev: spacing error of the previous step (``e_dot="difference"`` only; None at the first step).
-        p: CACC parameters.
-        dt: step length [s].
-        a_bound: the CACC output is an action of Eq. (7), so it is bounded to [-a_bound, a_bound] (R24).
+    kp: float
+    """gain on the spacing error [1/s]"""
+    kd: float
+    """gain on its derivative [-]"""
+    t_hw: float
+    """time headway [s]"""
+    standstill_gap: float
+    """s_0 of Eq. (5) [m] (R7)"""
+    a_bound: float
+    """bound of Eq. (7) on the output [m/s^2] (R24)"""
+    dt: float
+    """step length [s]"""
 
-    Returns:
-        (a_CACC [m/s^2], e_k [m]).
 
-    """
-    e = gap - p.standstill_gap - p.t_hw * v_ego  # Eq. (5)
-    if p.e_dot == "analytic" or e_prev is None:
-        e_dot = v_front - v_ego - p.t_hw * a_ego  # d/dt of Eq. (5)
-    else:
-        e_dot = (e - e_prev) / dt
+def cacc_params(cfg: Config) -> CACCParams:
+    """The CACC record of a configuration."""
+    c = cfg.cacc
+    return CACCParams(c.kp, c.kd, c.t_hw, c.standstill_gap, cfg.av.a_bound, cfg.sim.dt)
+
+
+@formula
+def spacing_error(gap: float, v_ego: float, p: CACCParams) -> float:
+    """Eq. (5): ``e_k`` from the bumper gap ``x_front - x_ego - L`` [m] and the ego speed."""
+    return gap - p.standstill_gap - p.t_hw * v_ego  # Eq. (5)
+
+
+@formula
+def spacing_error_rate(v_front: float, v_ego: float, a_ego: float, p: CACCParams) -> float:
+    """The analytic time derivative of Eq. (5): ``v_front - v_ego - t_hw * a_ego`` [m/s]."""
+    return v_front - v_ego - p.t_hw * a_ego
+
+
+@formula
+def cacc_command(e: float, e_dot: float, v_ego: float, p: CACCParams) -> float:
+    """Eqs. (4) and (3), bounded to the action range of Eq. (7) (R24) [m/s^2]."""
     v_ref = v_ego + p.kp * e + p.kd * e_dot  # Eq. (4)
-    a = (v_ref - v_ego) / dt  # Eq. (3)
-    return (-a_bound if a < -a_bound else (a_bound if a > a_bound else a)), e
+    acc = (v_ref - v_ego) / p.dt  # Eq. (3)
+    return -p.a_bound if acc < -p.a_bound else (p.a_bound if acc > p.a_bound else acc)
 
 
-@register("cacc")
+@formula
+def cacc_acceleration(gap: float, v_front: float, v_ego: float, a_ego: float, p: CACCParams) -> float:
+    """The CACC command with the analytic de/dt (what every predicted CACC vehicle of a lookahead does)."""
+    return cacc_command(spacing_error(gap, v_ego, p), spacing_error_rate(v_front, v_ego, a_ego, p), v_ego, p)
+
+
 class CACCController(Controller):
     """CACC of Eqs. (3)-(5), one spacing-error memory per AV for the finite-difference variant."""
 
     name = "cacc"
 
     def __init__(self, cfg: Config) -> None:
-        self.p = cfg.cacc
-        self.dt = cfg.sim.dt
-        self.a_bound = cfg.av.a_bound
+        self._configure(cfg)
         self._e_prev: dict[int, float] = {}
+
+    def _configure(self, cfg: Config) -> None:
+        self.p = cacc_params(cfg)
+        self.difference = cfg.cacc.e_dot == "difference"
+        self.cfg = cfg
 
     def reset(self, scenario: str, cfg: Config, seed: int = 0) -> None:
         """Forget the previous spacing errors."""
-        self.p = cfg.cacc
-        self.dt = cfg.sim.dt
-        self.a_bound = cfg.av.a_bound
+        self._configure(cfg)
         self._e_prev.clear()
 
     def act(self, state: PlatoonState, ego: int) -> float:
         """CACC acceleration of ``ego`` [m/s^2]."""
-        a, e = cacc_acceleration(state.x[ego - 1] - state.length - state.x[ego], state.v[ego - 1],
-                                 state.v[ego], state.a[ego], self._e_prev.get(ego), self.p, self.dt, self.a_bound)
-        if self.p.e_dot == "difference":
+        p = self.p
+        gap, v_ego = state.x[ego - 1] - state.length - state.x[ego], state.v[ego]
+        e = spacing_error(gap, v_ego, p)
+        e_prev = self._e_prev.get(ego)
+        if self.difference and e_prev is not None:
+            e_dot = (e - e_prev) / p.dt
+        else:
+            e_dot = spacing_error_rate(state.v[ego - 1], v_ego, state.a[ego], p)
+        if self.difference:
             self._e_prev[ego] = e
-        return a
-
-    def act_stateless(self, state: PlatoonState, ego: int) -> float:
-        """CACC acceleration without touching the per-AV memory (for lookahead rollouts)."""
-        return cacc_acceleration(state.x[ego - 1] - state.length - state.x[ego], state.v[ego - 1],
-                                 state.v[ego], state.a[ego], self._e_prev.get(ego), self.p, self.dt, self.a_bound)[0]
+        return cacc_command(e, e_dot, v_ego, p)
 
     def describe(self) -> dict[str, object]:
         """CACC gains."""
-        return {"name": self.name, "kp": self.p.kp, "kd": self.p.kd, "t_hw": self.p.t_hw, "e_dot": self.p.e_dot}
+        c = self.cfg.cacc
+        return {"name": self.name, "kp": c.kp, "kd": c.kd, "t_hw": c.t_hw, "e_dot": c.e_dot}

@@ -1,7 +1,8 @@
 """HCFS, the fixed-coefficient hybrid of Section 2 (Eqs. 1-2, Pseudo-code 1), built from TD3 and CACC.
 
 At each step and for each AV: predict one step ahead from the cloned state with the TD3 action and with the
-CACC action (Pseudo-code 1, line 4), compare the two rewards and blend (Eq. 1, with beta of Eq. 2):
+CACC action (Pseudo-code 1, line 4; the shared lookahead of ``controllers/lookahead.py``), compare the two
+rewards and blend (Eq. 1, with beta of Eq. 2):
 
 * ``r_TD3 > r_CACC``: alpha = 0, beta = 0, ``a = a_TD3`` (TD3 alone);
 * otherwise: alpha = 1, beta = 0.5, ``a = (1 - beta) a_CACC + beta a_TD3``.
@@ -12,51 +13,67 @@ the same blend but would use CACC alone when TD3 is better, contradicting the te
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from akhcfs_sumo.config import Config
-from akhcfs_sumo.controllers.base import Controller, make_controller, register
+from akhcfs_sumo.controllers.base import Controller
 from akhcfs_sumo.controllers.cacc import CACCController
-from akhcfs_sumo.controllers.lookahead import Lookahead
+from akhcfs_sumo.controllers.lookahead import lookahead_params, new_prediction, one_step_rewards
+from akhcfs_sumo.controllers.td3 import TD3Controller
+from akhcfs_sumo.jit import compiled
 from akhcfs_sumo.vehicles.platoon import HeadPredictor, PlatoonState
 
 BETA = 0.5
 """The blending coefficient of Eq. (2) when alpha = 1."""
 
 
-@register("hcfs")
 class HCFSController(Controller):
     """Fixed-blend hybrid of a learned policy (TD3 by default) and CACC (Eqs. 1-2)."""
 
     name = "hcfs"
 
-    def __init__(self, cfg: Config, rl: Controller | None = None, beta: float = BETA, **td3_options: Any) -> None:
-        self.cfg = cfg
-        self.rl = rl if rl is not None else make_controller("td3", cfg, **td3_options)
+    def __init__(self, cfg: Config, rl: Controller | None = None, beta: float = BETA,
+                 policy_path: str | Path | None = None) -> None:
+        self.rl = rl if rl is not None else TD3Controller(cfg, policy_path)
         self.cacc = CACCController(cfg)
         self.beta = beta
-        self.lookahead = Lookahead(cfg)
         self.last: dict[int, tuple[float, float, float, float]] = {}
+        self._rewards = compiled(one_step_rewards)
+        self._pred = new_prediction(1)
+        self._cand = np.zeros(2)
+        self._r = np.zeros(2)
+        self._configure(cfg)
+
+    def _configure(self, cfg: Config) -> None:
+        self.cfg = cfg
+        self._lp = lookahead_params(cfg)
+        self.head = HeadPredictor("constant_speed")  # the oracle (ablation) is bound per event
 
     def reset(self, scenario: str, cfg: Config, seed: int = 0) -> None:
         """Reset both base controllers."""
-        self.cfg = cfg
+        self._configure(cfg)
         self.rl.reset(scenario, cfg, seed)
         self.cacc.reset(scenario, cfg, seed)
-        self.lookahead = Lookahead(cfg)
         self.last.clear()
 
     def bind_event(self, head_v_next: list[float]) -> None:
         """Oracle head prediction (ablation only) reads the recording."""
+        self.rl.bind_event(head_v_next)
         if self.cfg.sim.head_prediction == "oracle":
-            self.lookahead.head = HeadPredictor("oracle", head_v_next)
+            self.head = HeadPredictor("oracle", head_v_next)
 
     def act(self, state: PlatoonState, ego: int) -> float:
         """Eq. (1): TD3 alone if its predicted reward is higher, else the beta-blend."""
         a_rl = self.rl.act(state, ego)
         a_cacc = self.cacc.act(state, ego)
-        r_rl = self.lookahead.one_step_reward(state, ego, a_rl)  # Pseudo-code 1, line 4
-        r_cacc = self.lookahead.one_step_reward(state, ego, a_cacc)
+        self._cand[0], self._cand[1] = a_rl, a_cacc
+        self._rewards(np.array(state.x), np.array(state.v), np.array(state.a), np.array(state.is_av, dtype=np.bool_),
+                      ego, np.array(self.head.speeds(state, 1)), self._cand, self._lp, self._pred,
+                      self._r)  # Pseudo-code 1, line 4
+        r_rl, r_cacc = float(self._r[0]), float(self._r[1])
         if r_rl > r_cacc:  # Eq. (2): alpha = 0 -> beta = 0
             a = a_rl
         else:  # Eq. (2): alpha = 1 -> beta = 0.5; Eq. (1) second branch

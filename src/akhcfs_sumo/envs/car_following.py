@@ -24,9 +24,10 @@ from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers.cacc import CACCController
 from akhcfs_sumo.data.events import Catalogue, Event
 from akhcfs_sumo.errors import ConfigError
-from akhcfs_sumo.mdp import normalised_observation, observation, step_reward
+from akhcfs_sumo.mdp import normalised_observation, observation, reward_params, step_reward
 from akhcfs_sumo.scenarios import mixed_scenarios, parse_scenario
-from akhcfs_sumo.sim.run import ModelBackend, PlatoonRun
+from akhcfs_sumo.sim.backend import Backend, make_backend
+from akhcfs_sumo.sim.run import PlatoonRun
 from akhcfs_sumo.vehicles.platoon import PlatoonState
 
 CoPlayer = Callable[[PlatoonState, int], float]
@@ -75,7 +76,8 @@ class CarFollowingEnv(gymnasium.Env):
         ab = self.cfg.av.a_bound
         self.action_space = spaces.Box(-ab, ab, shape=(1,), dtype=np.float32)
         self.observation_space = spaces.Box(-1e4, 1e4, shape=(5,), dtype=np.float32)
-        self._backend: Any = None
+        self._backend: Backend | None = None
+        self._reward = reward_params(self.cfg)
         self.run: PlatoonRun | None = None
         self.ego = 1
 
@@ -91,14 +93,9 @@ class CarFollowingEnv(gymnasium.Env):
         rng = self.np_random
         event = options.get("event") or self.events[int(rng.integers(len(self.events)))]
         scenario = parse_scenario(options.get("scenario") or self.scenarios[int(rng.integers(len(self.scenarios)))])
-        if self.backend_name == "sumo":
-            from akhcfs_sumo.sim.cosim import SumoPlatoon
-
-            self._backend = self._backend or SumoPlatoon(self.cfg)
-            backend = self._backend
-        else:
-            backend = ModelBackend(self.cfg)
-        self.run = PlatoonRun(event, scenario, self.cfg, backend)
+        if self._backend is None:
+            self._backend = make_backend(self.backend_name, self.cfg)
+        self.run = PlatoonRun(event, scenario, self.cfg, self._backend)
         avs = self.run.av_idx
         self.ego = int(options.get("ego") or (avs[0] if self.ego_mode == "first" else avs[int(rng.integers(len(avs)))]))
         if self.ego not in avs:
@@ -117,7 +114,7 @@ class CarFollowingEnv(gymnasium.Env):
             cmds[i] = float(np.asarray(action).reshape(-1)[0]) if i == self.ego else float(self.co_player(st, i))
         a_prev = st.a[self.ego]
         hit = run.step(cmds)
-        r = step_reward(st, self.ego, a_prev, self.cfg.reward, self.cfg.av.a_bound)  # Eq. (15)
+        r = step_reward(st, self.ego, a_prev, self._reward)  # Eq. (15)
         terminated = bool(hit)
         truncated = bool(not hit and st.k >= run.n_steps)
         info = {"k": st.k}

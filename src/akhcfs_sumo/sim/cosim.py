@@ -242,11 +242,13 @@ class SumoPlatoon:
                 self.co2_mg[i] += co2(vid) * dt
         return self._ncol() > 0
 
-    def energy(self) -> dict[str, list[float]]:
+    def energy(self) -> dict[str, Any] | None:
         """Fuel [mg] and CO2 [mg] per vehicle (head first) accumulated since reset, and SUMO's emission class.
 
-        Only filled with ``emissions=True``.
+        None unless built with ``emissions=True``.
         """
+        if not self.emissions:
+            return None
         cls = self.ls.vehicletype.getEmissionClass("human") if self.ids else ""
         return {"fuel_mg": list(self.fuel_mg), "co2_mg": list(self.co2_mg), "emission_class": cls}
 
@@ -258,9 +260,19 @@ class SumoPlatoon:
             step()
         return len(head_v_next)
 
+    @property
+    def road_length(self) -> float:
+        """Length of the network's single lane [m]."""
+        return road_length()
+
     def collisions(self) -> list[tuple[str, str]]:
         """(collider, victim) pairs SUMO reported in the last step."""
         return [(c.collider, c.victim) for c in self.ls.simulation.getCollisions()]
+
+    def colliding_followers(self) -> list[int]:
+        """Platoon indices of the colliders SUMO reported in the last step (vehicles of this platoon only)."""
+        index = {vid: i for i, vid in enumerate(self.ids)}
+        return [index[c] for c, _ in self.collisions() if c in index]
 
     def screenshot(self, path: str | Path) -> None:
         """Ask sumo-gui for a PNG of the main view (written at the end of the next step)."""

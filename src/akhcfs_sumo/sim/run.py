@@ -21,9 +21,10 @@ from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers.base import Controller
 from akhcfs_sumo.data.events import Event
 from akhcfs_sumo.errors import RoadTooShortError
-from akhcfs_sumo.vehicles.idm import idm_next_speed
-from akhcfs_sumo.vehicles.lag import lag_step
-from akhcfs_sumo.vehicles.platoon import PlatoonState, initial_state, platoon_extent
+from akhcfs_sumo.sim.backend import Backend
+from akhcfs_sumo.sim.cosim import vehicle_ids
+from akhcfs_sumo.vehicles.lag import lag_params, lag_step
+from akhcfs_sumo.vehicles.platoon import initial_state, platoon_extent
 
 
 @dataclass
@@ -68,12 +69,15 @@ class RunResult:
     collision: bool
     collision_step: int
     collision_pair: tuple[str, str] | None
+    """SUMO ids (rear vehicle, front vehicle) of the collision, e.g. ("f2_A", "f1_H")"""
     collision_source: str
     n_nonfinite_commands: int
     n_clipped_commands: int
     wall_s: float
     trace: Trace
     extras: dict[str, Any] = field(default_factory=dict)
+    collision_follower: int | None = None
+    """platoon index (1..n) of the rear vehicle of the collision, None without one"""
 
 
 def head_start_position(event: Event, n_followers: int, cfg: Config) -> float:
@@ -91,53 +95,6 @@ def check_fits(event: Event, n_followers: int, cfg: Config, road: float) -> None
             "lengthen sumo_net/road.edg.xml and rebuild the network (make net)")
 
 
-class ModelBackend:
-    """Steps the platoon with :class:`~akhcfs_sumo.vehicles.platoon.PlatoonModel` physics instead of SUMO.
-
-    With ``head_x``/``head_v`` given, the head's state is overwritten from them after every step (to feed the
-    model SUMO's actual head trajectory in the exactness test).
-    """
-
-    def __init__(self, cfg: Config, head_x: np.ndarray | None = None, head_v: np.ndarray | None = None) -> None:
-        self.cfg = cfg
-        self.head_x = head_x
-        self.head_v = head_v
-
-    def reset(self, state: PlatoonState, scenario: str) -> None:
-        """Nothing to start; the state is the model's state."""
-        if self.head_x is not None and self.head_v is not None:
-            state.x[0] = float(self.head_x[0])
-            state.v[0] = float(self.head_v[0])
-
-    def step(self, state: PlatoonState, head_v_next: float, v_next: list[float]) -> bool:
-        """One model step (humans by SUMO's IDM, AV speeds given, Euler positions)."""
-        dt, L, idm = state.dt, state.length, self.cfg.idm
-        x, v, a, is_av = state.x, state.v, state.a, state.is_av
-        n = len(x)
-        vn = list(v_next)
-        vn[0] = head_v_next
-        for i in range(1, n):
-            if not is_av[i]:
-                vn[i] = idm_next_speed(v[i], v[i - 1], x[i - 1] - L - x[i], idm, dt)
-        for i in range(n):
-            if not is_av[i]:
-                a[i] = (vn[i] - v[i]) / dt
-            x[i] = x[i] + dt * vn[i]
-            v[i] = vn[i]
-        state.k += 1
-        if self.head_x is not None and self.head_v is not None:
-            x[0] = float(self.head_x[state.k])
-            v[0] = float(self.head_v[state.k])
-        return False
-
-    def collisions(self) -> list[tuple[str, str]]:
-        """The model reports no collisions itself (the loop checks gaps)."""
-        return []
-
-    def close(self) -> None:
-        """Nothing to close."""
-
-
 class PlatoonRun:
     """One event x scenario being stepped: AV commands in, next state and collision check out.
 
@@ -147,19 +104,13 @@ class PlatoonRun:
     or a bumper gap <= ``sim.collision_gap``) is recorded and ends the run.
     """
 
-    def __init__(self, event: Event, scenario: str, cfg: Config, backend: Any = None,
-                 road: float | None = None) -> None:
-        from akhcfs_sumo.sim.cosim import SumoPlatoon, road_length, vehicle_ids
-
+    def __init__(self, event: Event, scenario: str, cfg: Config, backend: Backend, road: float | None = None) -> None:
         self.event, self.scenario, self.cfg = event, scenario, cfg
         n_f = len(scenario)
-        if backend is None:
-            backend = SumoPlatoon(cfg)
-        if road is None:
-            road = road_length() if isinstance(backend, SumoPlatoon) else math.inf
-        check_fits(event, n_f, cfg, road)
+        check_fits(event, n_f, cfg, backend.road_length if road is None else road)
         self.backend = backend
         self.dt = cfg.sim.dt
+        self.lag = lag_params(cfg)
         self.state = initial_state(float(event.v[0]), head_start_position(event, n_f, cfg), scenario, cfg)
         backend.reset(self.state, scenario)
         rec_x = np.asarray(event.x, dtype=float)
@@ -169,6 +120,7 @@ class PlatoonRun:
         self.ids = vehicle_ids(scenario)
         self._v_next = [0.0] * self.state.n_vehicles
         self.collision, self.collision_step, self.collision_pair, self.collision_source = False, -1, None, ""
+        self.collision_follower: int | None = None
         self.n_nonfinite = self.n_clipped = 0
 
     @property
@@ -178,8 +130,8 @@ class PlatoonRun:
 
     def step(self, commands: Sequence[float]) -> bool:
         """Advance one step with ``commands[i]`` for every AV i (other entries ignored); True on collision."""
-        state, cfg, dt = self.state, self.cfg, self.dt
-        avcfg, a_bound = cfg.av, cfg.av.a_bound
+        state, cfg, lag = self.state, self.cfg, self.lag
+        a_bound = lag.a_bound
         v_next = self._v_next
         a_next = []
         for i in self.av_idx:
@@ -189,7 +141,7 @@ class PlatoonRun:
                     self.n_nonfinite += 1
                 else:
                     self.n_clipped += 1
-            vn, an = lag_step(state.v[i], state.a[i], u, avcfg, dt)
+            vn, an = lag_step(state.v[i], state.a[i], u, lag)
             v_next[i] = vn
             a_next.append(an)
         sumo_col = self.backend.step(state, self.head_v_next[state.k], v_next)
@@ -198,19 +150,23 @@ class PlatoonRun:
         x, L, gap_min = state.x, state.length, cfg.sim.collision_gap
         for i in range(1, len(x)):
             if x[i - 1] - L - x[i] <= gap_min:
-                self.collision, self.collision_step = True, state.k
-                self.collision_pair, self.collision_source = (self.ids[i], self.ids[i - 1]), "gap"
+                self._collide(i, "gap")
                 return True
         if sumo_col:
-            pairs = self.backend.collisions()
-            self.collision, self.collision_step, self.collision_source = True, state.k, "sumo"
-            self.collision_pair = pairs[0] if pairs else None
+            followers = self.backend.colliding_followers()
+            self._collide(followers[0] if followers else None, "sumo")
             return True
         return False
 
+    def _collide(self, follower: int | None, source: str) -> None:
+        """Record a collision of ``follower`` (the rear vehicle; None if the backend did not say) at this step."""
+        self.collision, self.collision_step, self.collision_source = True, self.state.k, source
+        self.collision_follower = follower
+        self.collision_pair = (self.ids[follower], self.ids[follower - 1]) if follower else None
 
-def run_event(event: Event, scenario: str, controller: Controller, cfg: Config, *, seed: int = 0,
-              backend: Any = None, road: float | None = None, max_steps: int | None = None,
+
+def run_event(event: Event, scenario: str, controller: Controller, cfg: Config, *, backend: Backend, seed: int = 0,
+              road: float | None = None, max_steps: int | None = None,
               on_step: Any = None) -> RunResult:
     """Run one event in one scenario with one controller driving every AV.
 
@@ -220,8 +176,8 @@ def run_event(event: Event, scenario: str, controller: Controller, cfg: Config, 
         controller: drives every AV of the platoon (reset here).
         cfg: configuration.
         seed: recorded with the result and passed to the controller.
-        backend: a :class:`~akhcfs_sumo.sim.cosim.SumoPlatoon` (default) or a :class:`ModelBackend`.
-        road: road length [m] for the fit check (default: the SUMO network's).
+        backend: what moves the platoon (:func:`~akhcfs_sumo.sim.backend.make_backend`).
+        road: road length [m] for the fit check (default: the backend's).
         max_steps: stop after this many steps (default: the whole event).
         on_step: optional callback ``on_step(state)`` after every step (GUI screenshots, tests).
 
@@ -258,10 +214,11 @@ def run_event(event: Event, scenario: str, controller: Controller, cfg: Config, 
     trace = Trace(np.array(xs), np.array(vs), np.array(as_),
                   np.array(us) if us else np.zeros((0, n)), cfg.sim.dt, state.is_av, state.length)
     extras: dict[str, Any] = {}
-    if getattr(run.backend, "emissions", False):
-        extras["energy"] = run.backend.energy()
+    energy = run.backend.energy()
+    if energy is not None:
+        extras["energy"] = energy
     if getattr(controller, "decisions", None):
         extras["decisions"] = list(controller.decisions)
     return RunResult(event.event_id, scenario, controller.name, seed, len(us), run.n_steps, run.collision,
                      run.collision_step, run.collision_pair, run.collision_source, run.n_nonfinite, run.n_clipped,
-                     time.perf_counter() - t0, trace, extras)
+                     time.perf_counter() - t0, trace, extras, run.collision_follower)

@@ -2,47 +2,83 @@
 
 This is the update SUMO applies to a human driver at step length dt (with dt <= 0.25 s SUMO's internal IDM
 ``stepping`` is one sub-step). Leader state is taken at the start of the step (SUMO plans all moves before
-executing any). See ``../shared/notes/sumo_facts.md`` and the exactness test ``tests/test_exactness.py``.
+executing any). See ``../shared/notes/sumo_facts.md``; ``tests/test_cosim.py`` holds the platoon model built on
+it to SUMO within 1e-9 over whole events.
 
 Eqs. (23)-(24) of the paper are the continuous IDM; SUMO adds the free-road branch, the speed limit, and the
-minimum next speed (braking limited by emergencyDecel), all reproduced here.
+minimum next speed (braking limited by emergencyDecel), all reproduced here. This module is the only place
+these formulas are written; the compiled lookahead calls their twins (:mod:`akhcfs_sumo.jit`).
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
-from akhcfs_sumo.config import IDMConfig
+from akhcfs_sumo.config import Config
+from akhcfs_sumo.jit import formula
 
 FREE_GAP = 1e6
 """gap used for the free-road branch [m] (SUMO: maximum next speed without a leader)"""
+MIN_GAP_DIVISOR = 1e-6
+"""floor of the gap in the interaction term of Eq. (23), so a zero gap stays finite [m]"""
 
 
-def _idm_speed(v: float, v_lead: float, gap: float, p: IDMConfig, dt: float, respect_min_gap: bool) -> float:
-    """IDM candidate next speed from the current speed, the leader speed and the front-to-rear gap s."""
+class IDMParams(NamedTuple):
+    """The human driver's IDM (Table 1) and the step length, as the formulas read them."""
+
+    accel: float
+    """a_max [m/s^2]"""
+    decel: float
+    """b, comfortable deceleration [m/s^2]"""
+    emergency_decel: float
+    """SUMO's emergencyDecel [m/s^2]"""
+    min_gap: float
+    """d_0 [m]"""
+    tau: float
+    """T, desired time headway [s]"""
+    v_desired: float
+    """v_desire [m/s]"""
+    delta: float
+    """acceleration exponent of Eq. (23)"""
+    dt: float
+    """step length [s]"""
+
+
+def idm_params(cfg: Config) -> IDMParams:
+    """The IDM record of a configuration."""
+    i = cfg.idm
+    return IDMParams(i.accel, i.decel, i.emergency_decel, i.min_gap, i.tau, i.v_desired, i.delta, cfg.sim.dt)
+
+
+@formula
+def idm_candidate_speed(v: float, v_lead: float, gap: float, p: IDMParams, respect_min_gap: bool) -> float:
+    """IDM candidate next speed from the current speed, the leader speed and the front-to-rear gap [m/s]."""
     two_sqrt_ab = 2.0 * math.sqrt(p.accel * p.decel)
-    d_star = (p.min_gap if respect_min_gap else 0.0) + max(0.0, v * p.tau + v * (v - v_lead) / two_sqrt_ab)  # Eq. (24)
-    a = p.accel * (1.0 - (v / p.v_desired) ** p.delta - (d_star / max(gap, 1e-6)) ** 2)  # Eq. (23)
-    return max(0.0, v + a * dt)
+    s0 = p.min_gap if respect_min_gap else 0.0
+    d_star = s0 + max(0.0, v * p.tau + v * (v - v_lead) / two_sqrt_ab)  # Eq. (24)
+    acc = p.accel * (1.0 - (v / p.v_desired) ** p.delta - (d_star / max(gap, MIN_GAP_DIVISOR)) ** 2)  # Eq. (23)
+    return max(0.0, v + acc * p.dt)
 
 
-def idm_next_speed(v: float, v_lead: float, gap: float, p: IDMConfig, dt: float) -> float:
+@formula
+def idm_next_speed(v: float, v_lead: float, gap: float, p: IDMParams) -> float:
     """SUMO's next speed of an IDM follower.
 
     Args:
         v: follower speed at step k [m/s].
         v_lead: leader speed at step k [m/s].
-        gap: ``x_lead - length_lead - x_follower`` at step k, i.e. bumper gap INCLUDING nothing else [m]
-            (= TraCI ``getLeader`` gap + minGap).
-        p: IDM parameters (Table 1).
-        dt: step length [s].
+        gap: ``x_lead - length_lead - x_follower`` at step k, the bumper gap [m] (= TraCI ``getLeader`` gap +
+            minGap).
+        p: IDM parameters (Table 1) and step length.
 
     Returns:
         the follower speed at step k+1 [m/s]; its position advances by ``dt * v_next`` (Euler).
 
     """
-    v_follow = _idm_speed(v, v_lead, gap, p, dt, True)  # followSpeed
-    v_free = _idm_speed(v, p.v_desired, FREE_GAP, p, dt, False)  # freeSpeed (no leader, no s0)
+    dt = p.dt
+    v_follow = idm_candidate_speed(v, v_lead, gap, p, True)  # followSpeed
+    v_free = idm_candidate_speed(v, p.v_desired, FREE_GAP, p, False)  # freeSpeed (no leader, no s0)
     v_pos = min(v_follow, v_free)
     # MSCFModel::minNextSpeed / finalizeSpeed: braking is limited to emergencyDecel,
     # and below decel only where the follow speed demands it.

@@ -4,19 +4,21 @@
 as the co-simulation does in SUMO: humans by SUMO's IDM (:mod:`akhcfs_sumo.vehicles.idm`), AVs by the lag of
 Eq. (22) (:mod:`akhcfs_sumo.vehicles.lag`), the head by a given next speed, every position by Euler
 ``x_{k+1} = x_k + dt * v_{k+1}``. The hybrids clone a state and roll it forward with this model for their
-lookahead; ``tests/test_exactness.py`` checks it against SUMO over whole events in every scenario.
+lookahead; ``tests/test_cosim.py`` checks it against SUMO over whole events in every scenario.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from akhcfs_sumo.config import Config
-from akhcfs_sumo.vehicles.idm import idm_next_speed
-from akhcfs_sumo.vehicles.lag import lag_step
+from akhcfs_sumo.jit import formula
+from akhcfs_sumo.vehicles.idm import IDMParams, idm_next_speed, idm_params
+from akhcfs_sumo.vehicles.lag import LagParams, lag_params, lag_step
 
 
 @dataclass
@@ -87,12 +89,64 @@ def platoon_extent(v0: float, n_followers: int, cfg: Config) -> float:
     return (n_followers + 1) * cfg.vehicle.length + n_followers * initial_gap(v0, cfg)
 
 
+class PlatoonParams(NamedTuple):
+    """What the platoon formulas read: the humans' IDM, the AVs' lag and the vehicle length."""
+
+    idm: IDMParams
+    """SUMO's IDM of the human drivers (and the step length)"""
+    lag: LagParams
+    """the AVs' actuation (Eqs. 7, 22)"""
+    length: float
+    """vehicle length L [m]"""
+
+
+def platoon_params(cfg: Config) -> PlatoonParams:
+    """The platoon record of a configuration."""
+    return PlatoonParams(idm_params(cfg), lag_params(cfg), cfg.vehicle.length)
+
+
+@formula
+def move_platoon(x: Any, v: Any, a: Any, is_av: Any, v_next: Any, p: PlatoonParams) -> None:
+    """One SUMO step of the whole platoon, in place, given the head's and the AVs' next speeds in ``v_next``.
+
+    Humans' next speeds come from SUMO's IDM on the state at step k (synchronous: SUMO plans every move before
+    executing any) and are written into ``v_next``; the performed accelerations of the head and the humans
+    become ``(v_{k+1} - v_k) / dt`` (the AVs' lag states are the caller's); every position advances by Euler
+    ``x_{k+1} = x_k + dt * v_{k+1}``. Works on lists and on numpy arrays (index 0 = head).
+    """
+    dt, length = p.idm.dt, p.length
+    n = len(x)
+    for i in range(1, n):
+        if not is_av[i]:
+            v_next[i] = idm_next_speed(v[i], v[i - 1], x[i - 1] - length - x[i], p.idm)
+    for i in range(n):
+        if not is_av[i]:
+            a[i] = (v_next[i] - v[i]) / dt
+        x[i] = x[i] + dt * v_next[i]
+        v[i] = v_next[i]
+
+
+@formula
+def platoon_step(x: Any, v: Any, a: Any, is_av: Any, head_v_next: float, commands: Any, v_next: Any,
+                 p: PlatoonParams) -> None:
+    """One step of the platoon model in place: AVs by the lag of ``commands`` (Eq. 22), then :func:`move_platoon`.
+
+    ``commands[i]`` is AV i's commanded acceleration (other entries are ignored); ``v_next`` is scratch of the
+    platoon's size.
+    """
+    v_next[0] = head_v_next
+    for i in range(1, len(x)):
+        if is_av[i]:
+            v_next[i], a[i] = lag_step(v[i], a[i], commands[i], p.lag)
+    move_platoon(x, v, a, is_av, v_next, p)
+
+
 class PlatoonModel:
-    """Steps a :class:`PlatoonState` exactly as one SUMO step of the co-simulation."""
+    """Steps a :class:`PlatoonState` exactly as one SUMO step of the co-simulation (:func:`platoon_step`)."""
 
     def __init__(self, cfg: Config) -> None:
         self.cfg = cfg
-        self.dt = cfg.sim.dt
+        self.params = platoon_params(cfg)
 
     def step(self, s: PlatoonState, head_v_next: float, commands: Sequence[float | None]) -> PlatoonState:
         """Advance ``s`` in place by one step and return it.
@@ -100,27 +154,11 @@ class PlatoonModel:
         Args:
             s: state at step k (modified in place).
             head_v_next: the head's speed over the step [m/s].
-            commands: per vehicle, the AV's commanded acceleration [m/s^2] (ignored for non-AVs).
+            commands: per vehicle, the AV's commanded acceleration [m/s^2] (ignored for non-AVs; None = 0).
 
         """
-        dt, L, idm = self.dt, s.length, self.cfg.idm
-        x, v, a = s.x, s.v, s.a
-        n = len(x)
-        v_next = [0.0] * n
-        a_next = [0.0] * n
-        v_next[0] = head_v_next
-        a_next[0] = (head_v_next - v[0]) / dt
-        for i in range(1, n):  # synchronous: every follower sees its leader's state at step k
-            if s.is_av[i]:
-                cmd = commands[i]
-                v_next[i], a_next[i] = lag_step(v[i], a[i], 0.0 if cmd is None else cmd, self.cfg.av, dt)
-            else:
-                v_next[i] = idm_next_speed(v[i], v[i - 1], x[i - 1] - L - x[i], idm, dt)
-                a_next[i] = (v_next[i] - v[i]) / dt
-        for i in range(n):
-            x[i] = x[i] + dt * v_next[i]
-        s.v = v_next
-        s.a = a_next
+        cmds = [0.0 if c is None else c for c in commands]
+        platoon_step(s.x, s.v, s.a, s.is_av, head_v_next, cmds, [0.0] * len(s.x), self.params)
         s.k += 1
         return s
 

@@ -1,0 +1,198 @@
+"""The actor network of a TD3 policy: one forward pass for every user, and the policy file format.
+
+:func:`actor_forward` is the only forward pass of an actor in the package: the TD3 controller, the hybrids'
+compiled lookahead (through its twin, :mod:`akhcfs_sumo.jit`), the learner's acting (``agents/td3.py``) and the
+gymnasium path all call it. A network is an :class:`ActorNet` record: its layers packed into one float64
+vector (layer i: the ``(in, out)`` weight matrix row-major, then the ``(out,)`` bias), the layer widths, the
+input scale, the hidden activation and the affine map of the tanh output onto the action bounds.
+
+Each output is ``center + half * tanh(z)`` with ``z = b_j + sum_m h_m W_mj`` accumulated from the bias in input
+order, and each hidden unit ``act(z)`` with the same sum; ``tests/test_policy.py`` checks it against torch.
+
+The policy file (``controllers/td3_policy.pt``, written by ``make train``) holds only the actor's weights and
+the metadata of its training, as tensors and plain types; it is read with ``torch.load(weights_only=True)``
+and checked (format, shapes, network size against the configured one), so a corrupt, truncated or mismatched
+file is a :class:`~akhcfs_sumo.errors.CheckpointError` naming the file.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch
+
+from akhcfs_sumo.errors import CheckpointError
+from akhcfs_sumo.io import atomic_write_bytes
+from akhcfs_sumo.jit import compiled, formula
+from akhcfs_sumo.mdp import OBS_SCALE
+
+POLICY_FORMAT = "akhcfs_sumo.td3_policy"
+"""value of the ``format`` key of a policy file"""
+POLICY_VERSION = 1
+
+
+class ActorNet(NamedTuple):
+    """An actor network as the forward pass reads it (see the module docstring for the packing)."""
+
+    params: np.ndarray
+    """all weights and biases, float64, layer by layer (W row-major, then b)"""
+    dims: np.ndarray
+    """layer widths, int64: ``[n_in, hidden_1, ..., n_out]``"""
+    obs_scale: np.ndarray
+    """the input is divided by this, float64 ``(n_in,)``"""
+    relu: bool
+    """hidden activation ReLU (True) or tanh (False); the output is always tanh"""
+    center: np.ndarray
+    """``(act_high + act_low) / 2``, float64 ``(n_out,)``"""
+    half: np.ndarray
+    """``(act_high - act_low) / 2``, float64 ``(n_out,)``"""
+
+
+def actor_net(weights: Sequence[np.ndarray], biases: Sequence[np.ndarray], activation: str,
+              obs_scale: Sequence[float] | np.ndarray | None = None, act_low: Any = -1.0,
+              act_high: Any = 1.0) -> ActorNet:
+    """Pack layers (``weights[i]`` of shape (in, out), ``biases[i]`` of shape (out,)) into an :class:`ActorNet`."""
+    if activation not in ("tanh", "relu"):
+        raise ValueError(f"unknown activation {activation!r} (tanh or relu)")
+    parts: list[np.ndarray] = []
+    for w, b in zip(weights, biases, strict=True):
+        parts.append(np.asarray(w, dtype=np.float64).ravel())
+        parts.append(np.asarray(b, dtype=np.float64).ravel())
+    dims = np.array([np.shape(weights[0])[0]] + [np.shape(w)[1] for w in weights], dtype=np.int64)
+    n_in, n_out = int(dims[0]), int(dims[-1])
+    scale = np.ones(n_in) if obs_scale is None else np.asarray(obs_scale, dtype=np.float64).reshape(n_in)
+    low = np.broadcast_to(np.asarray(act_low, dtype=np.float64), (n_out,))
+    high = np.broadcast_to(np.asarray(act_high, dtype=np.float64), (n_out,))
+    return ActorNet(np.ascontiguousarray(np.concatenate(parts)), dims, np.ascontiguousarray(scale),
+                    activation == "relu", np.ascontiguousarray(0.5 * (high + low)),
+                    np.ascontiguousarray(0.5 * (high - low)))
+
+
+def actor_workspace(net: ActorNet) -> np.ndarray:
+    """Scratch for :func:`actor_forward`: rows 0-1 hold hidden layers, row 2 the output."""
+    return np.zeros((3, int(net.dims.max())))
+
+
+@formula
+def actor_forward(obs: Any, net: ActorNet, work: Any) -> None:
+    """The actor's deterministic action for one raw observation, written into ``work[2, :n_out]``."""
+    dims, prm = net.dims, net.params
+    n_layers = dims.shape[0] - 1
+    for m in range(dims[0]):
+        work[0, m] = obs[m] / net.obs_scale[m]
+    src, off = 0, 0
+    for layer in range(n_layers):
+        n_in, n_out = dims[layer], dims[layer + 1]
+        last = layer == n_layers - 1
+        dst = 2 if last else 1 - src
+        b_off = off + n_in * n_out
+        for j in range(n_out):
+            z = prm[b_off + j]
+            for m in range(n_in):
+                z += work[src, m] * prm[off + m * n_out + j]
+            if last:
+                work[dst, j] = net.center[j] + net.half[j] * math.tanh(z)
+            elif net.relu:
+                work[dst, j] = max(z, 0.0)
+            else:
+                work[dst, j] = math.tanh(z)
+        off = b_off + n_out
+        src = dst
+
+
+@formula
+def actor_action(obs: Any, net: ActorNet, work: Any) -> float:
+    """The first (for car following: the only) output of :func:`actor_forward`."""
+    actor_forward(obs, net, work)
+    return float(work[2, 0])
+
+
+@formula
+def actor_batch(obs: Any, net: ActorNet, work: Any, out: Any) -> None:
+    """:func:`actor_forward` for every row of ``obs`` (batch, n_in) into ``out`` (batch, n_out)."""
+    n_out = net.dims[net.dims.shape[0] - 1]
+    for r in range(obs.shape[0]):
+        actor_forward(obs[r], net, work)
+        for j in range(n_out):
+            out[r, j] = work[2, j]
+
+
+def act(net: ActorNet, obs: Any, work: np.ndarray | None = None) -> np.ndarray:
+    """The actor's action(s) for observations of shape ``(n_in,)`` or ``(batch, n_in)`` (compiled)."""
+    x = np.asarray(obs, dtype=np.float64)
+    w = actor_workspace(net) if work is None else work
+    rows = np.ascontiguousarray(x.reshape(-1, int(net.dims[0])))
+    out = np.empty((rows.shape[0], int(net.dims[-1])))
+    compiled(actor_batch)(rows, net, w, out)
+    return out[0] if x.ndim == 1 else out
+
+
+def save_policy(path: str | Path, weights: Sequence[np.ndarray], biases: Sequence[np.ndarray], activation: str,
+                act_low: float, act_high: float, meta: dict[str, Any]) -> Path:
+    """Write a policy file atomically (tensors and plain types only)."""
+    p = Path(path)
+    payload = {
+        "format": POLICY_FORMAT, "version": POLICY_VERSION, "activation": activation,
+        "weights": [torch.from_numpy(np.ascontiguousarray(w, dtype=np.float64)) for w in weights],
+        "biases": [torch.from_numpy(np.ascontiguousarray(b, dtype=np.float64)) for b in biases],
+        "obs_scale": list(OBS_SCALE), "act_low": float(act_low), "act_high": float(act_high),
+        "meta_json": json.dumps(meta, sort_keys=True, default=str),
+    }
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    atomic_write_bytes(p, buf.getvalue())
+    return p
+
+
+class Policy:
+    """A loaded actor: weights (in, out), biases, activation, bounds, training metadata and its :class:`ActorNet`."""
+
+    def __init__(self, path: str | Path, expect_hidden: Sequence[int] | None = None) -> None:
+        p = Path(path)
+        self.path = p
+        if not p.is_file():
+            raise CheckpointError(f"policy file {p} does not exist (train one with `make train`)")
+        try:
+            d = torch.load(p, map_location="cpu", weights_only=True)
+        except Exception as exc:  # torch raises many types for corrupt / foreign files
+            msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise CheckpointError(f"policy file {p}: not a readable checkpoint ({msg[:160]})") from None
+        if not isinstance(d, dict) or d.get("format") != POLICY_FORMAT:
+            raise CheckpointError(f"policy file {p}: not an akhcfs TD3 policy (format key missing or wrong)")
+        if d.get("version") != POLICY_VERSION:
+            raise CheckpointError(f"policy file {p}: version {d.get('version')!r}, this code reads {POLICY_VERSION}")
+        try:
+            self.weights = [t.numpy().astype(np.float64) for t in d["weights"]]
+            self.biases = [t.numpy().astype(np.float64) for t in d["biases"]]
+            self.activation = str(d["activation"])
+            self.obs_scale = np.asarray(d["obs_scale"], dtype=np.float64)
+            self.act_low, self.act_high = float(d["act_low"]), float(d["act_high"])
+            self.meta = json.loads(d["meta_json"])
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise CheckpointError(f"policy file {p}: malformed ({exc})") from None
+        dims = [w.shape for w in self.weights]
+        ok = (len(self.weights) == len(self.biases) >= 1 and all(len(s) == 2 for s in dims)
+              and dims[0][0] == 5 and dims[-1][1] == 1
+              and all(dims[i][1] == dims[i + 1][0] for i in range(len(dims) - 1))
+              and all(b.shape == (w.shape[1],) for w, b in zip(self.weights, self.biases, strict=True))
+              and self.activation in ("tanh", "relu") and self.obs_scale.shape == (5,))
+        if not ok:
+            raise CheckpointError(f"policy file {p}: inconsistent network shapes {dims}")
+        hidden = tuple(s[1] for s in dims[:-1])
+        if expect_hidden and tuple(expect_hidden) != hidden:
+            raise CheckpointError(f"policy file {p}: actor hidden layers {list(hidden)}, the configuration expects "
+                                  f"{list(expect_hidden)}")
+        if not all(np.all(np.isfinite(w)) for w in self.weights + self.biases):
+            raise CheckpointError(f"policy file {p}: non-finite weights")
+        self.hidden = hidden
+        self.net = actor_net(self.weights, self.biases, self.activation, self.obs_scale, self.act_low, self.act_high)
+
+    def __call__(self, obs_raw: Any) -> np.ndarray:
+        """Action(s) in m/s^2 for raw Eq. (6) states of shape (5,) or (batch, 5)."""
+        return act(self.net, obs_raw)
