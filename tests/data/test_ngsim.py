@@ -1,4 +1,4 @@
-"""The original-NGSIM reader and event extractor, on small NGSIM-format files written by the tests."""
+"""The original-NGSIM reader, the event extractor and the smoothing, on small NGSIM-format test files."""
 
 from __future__ import annotations
 
@@ -10,14 +10,9 @@ import pandas as pd
 import pytest
 import scipy.io
 
-from akhcfs_sumo.data.ngsim import (
-    FT,
-    NGSIM_COLUMNS,
-    extract_events,
-    read_ngsim_events,
-    read_ngsim_table,
-    smooth_trajectory,
-)
+from akhcfs_sumo.data.extract import extract_events, read_ngsim_events
+from akhcfs_sumo.data.ngsim import FT, NGSIM_COLUMNS, read_ngsim_table
+from akhcfs_sumo.data.smoothing import smooth_trajectory
 from akhcfs_sumo.errors import DataError
 
 DT = 0.1

@@ -12,6 +12,7 @@ units (see ``docs/data_format.md``).
 
 from __future__ import annotations
 
+import gzip
 import hashlib
 import math
 import re
@@ -22,7 +23,7 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
-from akhcfs_sumo.data import dedup, ngsim, sources, split
+from akhcfs_sumo.data import dedup, extract, ngsim, smoothing, sources, split
 from akhcfs_sumo.data.events import EVENTS_CSV, Catalogue, Event, load_catalogue, save_catalogue
 from akhcfs_sumo.errors import DataError
 from akhcfs_sumo.paths import DEFAULT_CATALOGUE
@@ -98,8 +99,8 @@ def _lane_ok(e: Event, lanes: Sequence[int]) -> bool:
 
 
 def build_default_catalogue(shared: Path, out: Path | None, seed: int = 0, *,
-                            lanes: Sequence[int] = ngsim.DEFAULT_LANES,
-                            min_duration: float = ngsim.DEFAULT_MIN_DURATION_S,
+                            lanes: Sequence[int] = extract.DEFAULT_LANES,
+                            min_duration: float = extract.DEFAULT_MIN_DURATION_S,
                             params: dedup.DedupParams | None = None) -> Catalogue:
     """Build the default catalogue from the dev sources in ``shared`` (``../shared``) and write it to ``out``.
 
@@ -141,7 +142,7 @@ def build_default_catalogue(shared: Path, out: Path | None, seed: int = 0, *,
     folder = root / sources.TERYZH_DIR
     prov = _provenance(folder)
     files = sources.teryzh_files(folder)
-    digests = {}
+    digests: dict[str, list[str]] = {}
     for fp in files:
         entry = _input_entry(fp, shared, "teryzh", prov, f"cf_ngsim_I80/{fp.relative_to(folder).as_posix()}")
         digests.setdefault(entry["sha256"], []).append(entry["path"])
@@ -158,7 +159,7 @@ def build_default_catalogue(shared: Path, out: Path | None, seed: int = 0, *,
     prov = _provenance(f.parent)
     inputs.append(_input_entry(f, shared, "coifman", prov, prov.get("path")))
     take("coifman", sources.read_coifman(f, lanes=None, min_duration=0.0), 1,
-         f"NGSIM extractor, default vehicle length {ngsim.DEFAULT_VEHICLE_LENGTH_M} m, no smoothing")
+         f"NGSIM extractor, default vehicle length {extract.DEFAULT_VEHICLE_LENGTH_M} m, no smoothing")
     # Zhu et al. (spacing / speeds only)
     f = root / sources.ZHU_MAT_FILE
     prov = _provenance(f.parent)
@@ -275,8 +276,6 @@ def read_event_csv(path: str | Path) -> list[Event]:
 
 
 def _csv_header(path: Path) -> list[str]:
-    import gzip
-
     opener = gzip.open if path.name.lower().endswith(".gz") else open
     try:
         with opener(path, "rt", errors="replace") as f:
@@ -294,10 +293,10 @@ def load_data(path: str | Path | None) -> Catalogue:
 
 
 def load_events(path: str | Path, *, units: Literal["ft", "m"] = "ft",
-                lanes: Sequence[int] | None = ngsim.DEFAULT_LANES,
-                min_duration: float = ngsim.DEFAULT_MIN_DURATION_S, smooth: bool = False,
-                cutoff_hz: float = ngsim.DEFAULT_CUTOFF_HZ,
-                default_length: float = ngsim.DEFAULT_VEHICLE_LENGTH_M, drop_lane_changers: bool = False,
+                lanes: Sequence[int] | None = extract.DEFAULT_LANES,
+                min_duration: float = extract.DEFAULT_MIN_DURATION_S, smooth: bool = False,
+                cutoff_hz: float = smoothing.DEFAULT_CUTOFF_HZ,
+                default_length: float = extract.DEFAULT_VEHICLE_LENGTH_M, drop_lane_changers: bool = False,
                 location: str | None = None, sort_frames: bool = False, check_units: bool = True) -> Catalogue:
     """Load the events of a user's ``--data PATH``; :class:`DataError` naming the path for anything else.
 
@@ -306,7 +305,7 @@ def load_events(path: str | Path, *, units: Literal["ft", "m"] = "ft",
     * a catalogue folder (``events.csv``, ``leader.npz``, optional ``split.csv`` / ``MANIFEST.json``): loaded
       as it is, split included;
     * an original NGSIM trajectory file, ``.csv`` / ``.txt`` (optionally ``.gz``) or an N x 18 ``.mat``: events
-      extracted with :func:`akhcfs_sumo.data.ngsim.read_ngsim_events`; the keyword arguments apply to this case
+      extracted with :func:`akhcfs_sumo.data.extract.read_ngsim_events`; the keyword arguments apply to this case
       only (units of the file, lanes, minimum duration, optional smoothing, ...);
     * a per-event CSV in SI (``.csv`` / ``.csv.gz`` whose header has ``event_id, t, x, v``): see
       :func:`read_event_csv`.
@@ -329,10 +328,10 @@ def load_events(path: str | Path, *, units: Literal["ft", "m"] = "ft",
         header = _csv_header(p)
         if set(EVENT_CSV_COLUMNS) <= set(header):
             return Catalogue(read_event_csv(p))
-    events = ngsim.read_ngsim_events(p, units=units, lanes=lanes, min_duration=min_duration, smooth=smooth,
-                                     cutoff_hz=cutoff_hz, default_length=default_length,
-                                     drop_lane_changers=drop_lane_changers, location=location,
-                                     sort_frames=sort_frames, check_units=check_units)
+    events = extract.read_ngsim_events(p, units=units, lanes=lanes, min_duration=min_duration, smooth=smooth,
+                                       cutoff_hz=cutoff_hz, default_length=default_length,
+                                       drop_lane_changers=drop_lane_changers, location=location,
+                                       sort_frames=sort_frames, check_units=check_units)
     if not events:
         raise DataError(f"{p}: no car-following event of at least {min_duration:g} s in lanes "
                         f"{list(lanes) if lanes is not None else 'all'}")

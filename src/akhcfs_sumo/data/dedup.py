@@ -56,7 +56,7 @@ most 30 s long; then ``zhu``, which has no ids), then the longer event, then the
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -126,10 +126,11 @@ def _common_dt(events: Sequence[Event]) -> float:
 
 def _blocks(v: np.ndarray, k: int) -> np.ndarray:
     n = v.shape[0] // k
-    return v[: n * k].reshape(n, k).mean(axis=1)
+    means: np.ndarray = v[: n * k].reshape(n, k).mean(axis=1)
+    return means
 
 
-def _overlaps(n: int, m: int, lags: range, min_n: int):
+def _overlaps(n: int, m: int, lags: range, min_n: int) -> Iterator[tuple[int, int, int, int]]:
     """(lag, lo, hi, overlap) of series a (length n) against b (length m) shifted by each lag, overlap >= min_n."""
     for lag in lags:
         lo, hi = max(0, lag), min(n, m + lag)

@@ -15,14 +15,16 @@ On disk a catalogue is a folder (see ``docs/data_format.md``)::
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import math
 import os
 import tempfile
+import zipfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 import pandas as pd
@@ -131,8 +133,17 @@ class Catalogue(Sequence[Event]):
     def __len__(self) -> int:
         return len(self._events)
 
-    def __getitem__(self, i):  # type: ignore[override]
-        """Event by position (int) or by id (str)."""
+    @overload
+    def __getitem__(self, i: int) -> Event: ...
+
+    @overload
+    def __getitem__(self, i: str) -> Event: ...
+
+    @overload
+    def __getitem__(self, i: slice) -> list[Event]: ...
+
+    def __getitem__(self, i: int | str | slice) -> Event | list[Event]:
+        """Event by position (int) or by id (str); a list of events for a slice."""
         if isinstance(i, str):
             try:
                 return self._by_id[i]
@@ -197,9 +208,6 @@ def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
     ``np.savez_compressed`` stamps every zip entry with the current time, which would make two builds of the same
     catalogue differ. The result reads with ``np.load(..., allow_pickle=False)`` like any ``.npz``.
     """
-    import io
-    import zipfile
-
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, mode="w", compression=zipfile.ZIP_DEFLATED) as zf:
         for name, arr in arrays.items():
@@ -286,6 +294,7 @@ def load_catalogue(folder: str | Path) -> Catalogue:
             or any(arrs[k].shape != (n_tot,) or arrs[k].dtype.kind != "f" for k in ("x", "v", "a"))):
         raise DataError(f"catalogue {folder}: {LEADER_NPZ} does not match {EVENTS_CSV} ({len(df)} events)")
     events = []
+    row: Any  # a named tuple of the index columns (pandas types its fields as any scalar)
     for i, row in enumerate(df.itertuples(index=False)):
         s, t = int(off[i]), int(off[i + 1])
         try:

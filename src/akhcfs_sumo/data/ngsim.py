@@ -1,4 +1,4 @@
-"""Reader for the original NGSIM trajectory format and car-following event extraction (the paper's Section 4.1).
+"""Reader for the original NGSIM trajectory format, with its plausibility and wrong-unit checks.
 
 Accepted input (:func:`read_ngsim_table`):
 
@@ -8,44 +8,35 @@ Accepted input (:func:`read_ngsim_table`):
   optionally gzip-compressed (``.gz``);
 * a MATLAB ``.mat`` file holding an N x 18 numeric matrix in NGSIM column order (the Coifman & Li 2017 manual
   re-extraction of I-80). Columns that are all zero are treated as "not filled"; in particular a file without
-  vehicle lengths gets :data:`DEFAULT_VEHICLE_LENGTH_M` for every vehicle (flagged ``length_imputed`` in the
-  event's meta).
+  vehicle lengths has ``length`` 0 (unknown) for every vehicle, and the event extraction
+  (:mod:`akhcfs_sumo.data.extract`) assumes its default vehicle length there.
 
 Units in the file are feet, ft/s and ft/s^2 with 0.1 s frames (``units="ft"``, the NGSIM standard); ``units="m"``
 reads an already metric file with the same columns. Everything returned is SI.
-
-Event extraction (:func:`extract_events`) follows the paper: a follower and its ``Preceding`` vehicle, both in one
-of the chosen lanes (default 1-4), **neither changing lane during the event** (the event is cut where either
-vehicle's ``Lane_ID`` changes, and rows where the two are in different lanes are dropped), the **same leader
-throughout** (a change of ``Preceding`` ends the event), split at **frame gaps** (a missing frame of the follower or
-of the leader), and at least ``min_duration`` seconds long (default 20 s).
-
-Reconstruction: the paper reconstructs the data with Dong et al. (2021, Physica A 583:126295), an EMD +
-Butterworth low-pass method. :func:`smooth_trajectory` is only an **approximation** of it: a zero-phase Butterworth
-low-pass (``scipy.signal.filtfilt``) on the position, then speed and acceleration by central differences. It does
-not decompose the signal into intrinsic mode functions first, so it treats all frequencies above the cut-off alike.
 
 Plausibility checks raise :class:`~akhcfs_sumo.errors.DataError` naming the file and the problem: missing
 columns, NaN / infinite / non-numeric values, non-increasing or duplicate frames of a vehicle, and wrong units
 (metres passed as feet: vehicles shorter than 2.5 m, narrower than 1 m, lanes closer than 2 m or speeds
 implausibly low after the ft->m conversion; feet passed as metres: the reverse; position change per frame
 inconsistent with the recorded speed), see :func:`check_table_units`.
+
+Car-following events are extracted from the table by :mod:`akhcfs_sumo.data.extract`; the smoothing
+(reconstruction) lives in :mod:`akhcfs_sumo.data.smoothing`.
 """
 
 from __future__ import annotations
 
 import gzip
-import itertools
-import math
 import re
-from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 import pandas as pd
+import scipy.io
 
-from akhcfs_sumo.data.events import DT_NGSIM, Event
+from akhcfs_sumo.data.events import DT_NGSIM
+from akhcfs_sumo.data.smoothing import gradient_per_run
 from akhcfs_sumo.errors import DataError
 
 FT = 0.3048
@@ -60,21 +51,6 @@ NGSIM_COLUMNS: tuple[str, ...] = (
 
 REQUIRED_COLUMNS: tuple[str, ...] = ("Vehicle_ID", "Frame_ID", "Local_Y", "v_Vel", "Lane_ID", "Preceding")
 """Columns without which no car-following event can be extracted."""
-
-DEFAULT_LANES: tuple[int, ...] = (1, 2, 3, 4)
-"""The paper's lane selection (US-101 lanes 1-4: away from the on/off ramps and the auxiliary lane)."""
-
-DEFAULT_MIN_DURATION_S = 20.0
-"""The paper drops car-following events shorter than 20 s."""
-
-DEFAULT_VEHICLE_LENGTH_M = 4.5
-"""Length assumed where a file has no vehicle lengths (Coifman & Li): a typical NGSIM passenger car (~14.8 ft)."""
-
-DEFAULT_CUTOFF_HZ = 0.4
-"""Default cut-off of the Butterworth low-pass of :func:`smooth_trajectory` [Hz] (see its docstring)."""
-
-DEFAULT_FILTER_ORDER = 2
-"""Default Butterworth order (applied forwards and backwards, so the effective order is twice this)."""
 
 MIN_MEDIAN_LENGTH_M = 2.5
 """A median vehicle length below this after ft->m conversion means the file was metric (metres passed as feet)."""
@@ -162,8 +138,6 @@ def _read_text_frame(path: Path) -> pd.DataFrame:
 
 def _read_mat_frame(path: Path) -> pd.DataFrame:
     """Read a ``.mat`` file with an N x 18 matrix in NGSIM column order (e.g. Coifman & Li 2017)."""
-    import scipy.io
-
     try:
         mat = scipy.io.loadmat(path)
     except Exception as exc:
@@ -216,7 +190,7 @@ def _numeric(df: pd.DataFrame, col: str, path: Path) -> np.ndarray:
 
 def _as_int(arr: np.ndarray, col: str, path: Path) -> np.ndarray:
     """Integer-valued float array to int64, DataError if any value is fractional."""
-    r = np.rint(arr)
+    r: np.ndarray = np.rint(arr)
     if np.any(np.abs(arr - r) > 1e-6):
         i = int(np.argmax(np.abs(arr - r) > 1e-6))
         raise DataError(f"{path}: column {col} must hold integers, found {arr[i]} (row {i + 1})")
@@ -384,224 +358,9 @@ def read_ngsim_table(path: str | Path, *, units: Literal["ft", "m"] = "ft", loca
     length_filled = bool(np.any(table["length"].to_numpy() > 0))
     acc_filled = has_acc and bool(np.any(table["a"].to_numpy() != 0))
     if not acc_filled:
-        table["a"] = _gradient_per_run(table, table["v"].to_numpy())
+        table["a"] = gradient_per_run(table, table["v"].to_numpy())
     table.attrs.update({"path": str(path), "stem": _file_stem(path), "units": units,
                         "length_filled": length_filled})
     if check_units:
         check_table_units(table, path, units, length_filled=length_filled)
     return table
-
-
-def _runs(table: pd.DataFrame) -> np.ndarray:
-    """Start indices (plus the final end) of contiguous runs: same vehicle, consecutive frames."""
-    veh = table["vehicle"].to_numpy()
-    fr = table["frame"].to_numpy()
-    brk = np.flatnonzero((veh[1:] != veh[:-1]) | (fr[1:] - fr[:-1] != 1)) + 1
-    return np.concatenate([[0], brk, [len(table)]]).astype(np.int64)
-
-
-def _gradient_per_run(table: pd.DataFrame, values: np.ndarray, dt: float = DT_NGSIM) -> np.ndarray:
-    """Central-difference derivative of ``values`` within each contiguous run (0 for single-sample runs)."""
-    out = np.zeros(len(values))
-    b = _runs(table)
-    for s, e in itertools.pairwise(b):
-        if e - s >= 2:
-            out[s:e] = np.gradient(values[s:e], dt)
-    return out
-
-
-def smooth_trajectory(y: np.ndarray, dt: float = DT_NGSIM, *, cutoff_hz: float = DEFAULT_CUTOFF_HZ,
-                      order: int = DEFAULT_FILTER_ORDER) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Reconstruct position, speed and acceleration from a noisy position series (approximation of Dong et al.).
-
-    Dong et al. (2021) decompose the trajectory by empirical mode decomposition (EMD) and low-pass the
-    high-frequency intrinsic mode functions with a Butterworth filter. This function keeps only the second half of
-    that idea: a zero-phase Butterworth low-pass (``scipy.signal.butter`` + ``filtfilt`` with odd padding, so no
-    time lag and no bias on a trend) on the position, then the speed by central differences, clipped at 0 (no
-    reversing on a freeway), the position re-integrated from that speed by the trapezoidal rule (so ``x`` never
-    decreases and is consistent with ``v``), and the acceleration by central differences of the speed.
-
-    Args:
-        y: positions [m] at a fixed step.
-        dt: step [s].
-        cutoff_hz: cut-off frequency of the low-pass [Hz]. Default 0.4 Hz: on EMD-reconstructed I-80 leader
-            traces with white position noise of 0.1 / 0.3 m added, it gave the lowest speed error of 0.25-1 Hz
-            (RMSE 0.09 / 0.15 m/s, acceleration 0.29 / 0.40 m/s^2); driver manoeuvres have little energy above it.
-        order: Butterworth order (doubled by the forward-backward pass).
-
-    Returns:
-        ``(x, v, a)``: smoothed position [m], speed [m/s] and acceleration [m/s^2], each of the input's shape.
-        A series too short for the filter (fewer than ``3 * (order + 1) + 1`` samples) is only differentiated.
-    """
-    y = np.asarray(y, dtype=np.float64)
-    return _smooth(y, dt, _butter(dt, cutoff_hz, order))
-
-
-def _butter(dt: float, cutoff_hz: float, order: int) -> tuple[np.ndarray, np.ndarray]:
-    """Butterworth low-pass coefficients, DataError for a cut-off outside (0, Nyquist)."""
-    from scipy.signal import butter
-
-    nyq = 0.5 / dt
-    if not 0 < cutoff_hz < nyq:
-        raise DataError(f"smoothing cut-off {cutoff_hz} Hz must be between 0 and the Nyquist frequency {nyq} Hz")
-    if not (isinstance(order, int) and 1 <= order <= 8):
-        raise DataError(f"Butterworth order must be an integer in 1..8, got {order!r}")
-    b, a = butter(order, cutoff_hz, fs=1.0 / dt)
-    return b, a
-
-
-def _smooth(y: np.ndarray, dt: float, ba: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray,
-                                                                                   np.ndarray]:
-    """Body of :func:`smooth_trajectory` with precomputed filter coefficients."""
-    from scipy.signal import filtfilt
-
-    n = y.shape[0]
-    if n < 2:
-        return y.copy(), np.zeros(n), np.zeros(n)
-    b, a = ba
-    padlen = 3 * max(len(a), len(b))
-    ys = filtfilt(b, a, y, padtype="odd", padlen=padlen) if n > padlen else y
-    v = np.maximum(np.gradient(ys, dt), 0.0)
-    x = ys[0] + np.concatenate([[0.0], np.cumsum(0.5 * dt * (v[1:] + v[:-1]))])
-    acc = np.gradient(v, dt)
-    return x, v, acc
-
-
-def smooth_table(table: pd.DataFrame, *, cutoff_hz: float = DEFAULT_CUTOFF_HZ,
-                 order: int = DEFAULT_FILTER_ORDER) -> pd.DataFrame:
-    """Apply :func:`smooth_trajectory` to every contiguous run of every vehicle of an SI table (returns a copy)."""
-    out = table.copy()
-    y = table["y"].to_numpy(dtype=np.float64)
-    ny, nv, na = y.copy(), table["v"].to_numpy(dtype=np.float64).copy(), table["a"].to_numpy().copy()
-    ba = _butter(DT_NGSIM, cutoff_hz, order)
-    b = _runs(table)
-    for s, e in itertools.pairwise(b):
-        if e - s >= 2:
-            ny[s:e], nv[s:e], na[s:e] = _smooth(y[s:e], DT_NGSIM, ba)
-    out["y"], out["v"], out["a"] = ny, nv, na
-    out.attrs = dict(table.attrs)
-    out.attrs["smoothed"] = {"method": "butterworth-filtfilt", "cutoff_hz": cutoff_hz, "order": order}
-    return out
-
-
-def extract_events(table: pd.DataFrame, *, lanes: Iterable[int] | None = DEFAULT_LANES,
-                   min_duration: float = DEFAULT_MIN_DURATION_S, smooth: bool = False,
-                   cutoff_hz: float = DEFAULT_CUTOFF_HZ, default_length: float = DEFAULT_VEHICLE_LENGTH_M,
-                   drop_lane_changers: bool = False, source: str = "ngsim", stem: str | None = None,
-                   file_label: str | None = None, clock: str | None = None) -> list[Event]:
-    """Extract car-following events (leader trajectory + follower initial state) from an SI NGSIM table.
-
-    An event is a maximal run of frames of one follower in which: the follower has a ``Preceding`` vehicle that
-    is the same vehicle throughout; both are present at every frame (consecutive frames, no gaps); both are in the
-    same lane, which is one of ``lanes`` and does not change. Runs shorter than ``min_duration`` are dropped.
-
-    Args:
-        table: output of :func:`read_ngsim_table`.
-        lanes: allowed lanes (``None``: all).
-        min_duration: minimum event duration [s], measured as ``(n_samples - 1) * dt``.
-        smooth: reconstruct positions / speeds / accelerations with :func:`smooth_table` first (for raw NGSIM).
-        cutoff_hz: low-pass cut-off used when ``smooth`` is true.
-        default_length: leader length [m] used for the bumper-to-bumper gap where the file has none.
-        drop_lane_changers: also drop every follower or leader that ever changes lane anywhere in the file (a
-            stricter reading of "deletes the data involving lane changes").
-        source: the events' ``source`` and id prefix.
-        stem: file stem in the id, ``<source>:<stem>:f<follower>_l<leader>_<k>``; default from ``table.attrs``.
-        file_label: file name recorded in the meta (default: the file's name).
-        clock: namespace of the file's vehicle ids and frame clock, recorded as ``meta["clock"]`` for the
-            identity rule of :mod:`akhcfs_sumo.data.dedup` (default ``ngsim:<stem>``: ids of one file).
-
-    Returns:
-        Validated events in file order of (follower, start frame); ``k`` numbers the runs of the same
-        (follower, leader) pair, counting runs of any length, so ids do not depend on ``min_duration``.
-    """
-    if min_duration < 0 or not math.isfinite(min_duration):
-        raise DataError(f"min_duration must be a non-negative number of seconds, got {min_duration}")
-    stem = stem or str(table.attrs.get("stem", "file"))
-    file_label = file_label or Path(str(table.attrs.get("path", stem))).name
-    clock = clock or f"ngsim:{stem}"
-    if table.empty:
-        return []
-    t = table.sort_values(["vehicle", "frame"], kind="stable").reset_index(drop=True)
-    t.attrs = dict(table.attrs)
-    if smooth:
-        t = smooth_table(t, cutoff_hz=cutoff_hz)
-    length_filled = bool(table.attrs.get("length_filled", np.any(t["length"].to_numpy() > 0)))
-    lead = t[["vehicle", "frame", "y", "v", "a", "lane", "length", "v_class"]].add_prefix("l_")
-    m = t.merge(lead, how="left", left_on=["preceding", "frame"], right_on=["l_vehicle", "l_frame"], sort=False)
-    found = m["l_vehicle"].notna().to_numpy()
-    veh = m["vehicle"].to_numpy()
-    fr = m["frame"].to_numpy()
-    pre = m["preceding"].to_numpy()
-    lane = m["lane"].to_numpy()
-    l_lane = np.where(found, m["l_lane"].fillna(-1).to_numpy(), -1).astype(np.int64)
-    valid = (pre > 0) & found & (l_lane == lane)
-    if lanes is not None:
-        valid &= np.isin(lane, np.asarray(list(lanes), dtype=np.int64))
-    if drop_lane_changers:
-        changers = t.groupby("vehicle")["lane"].nunique()
-        changers = changers.index[changers.to_numpy() > 1].to_numpy()
-        valid &= ~np.isin(veh, changers) & ~np.isin(pre, changers)
-    n = len(m)
-    new = np.ones(n, dtype=bool)
-    new[1:] = ((veh[1:] != veh[:-1]) | (fr[1:] - fr[:-1] != 1) | (pre[1:] != pre[:-1])
-               | (lane[1:] != lane[:-1]) | (valid[1:] != valid[:-1]))
-    starts = np.flatnonzero(new & valid)
-    bounds = np.flatnonzero(new)
-    ends = np.append(bounds[1:], n)[np.searchsorted(bounds, starts)]
-    dt = DT_NGSIM
-    min_n = max(2, math.ceil(min_duration / dt - 1e-9) + 1)
-    y, v = m["y"].to_numpy(), m["v"].to_numpy()
-    ly, lv, la = m["l_y"].to_numpy(), m["l_v"].to_numpy(), m["l_a"].to_numpy()
-    llen, flen = m["l_length"].to_numpy(), m["length"].to_numpy()
-    lcls, fcls = m["l_v_class"].to_numpy(), m["v_class"].to_numpy()
-    gtime = m["global_time_ms"].to_numpy() if "global_time_ms" in m.columns else None
-    counter: dict[tuple[int, int], int] = {}
-    smoothed = dict(t.attrs["smoothed"]) if smooth else None
-    events: list[Event] = []
-    for s, e in zip(starts, ends, strict=True):
-        key = (int(veh[s]), int(pre[s]))
-        k = counter.get(key, 0)
-        counter[key] = k + 1
-        if e - s < min_n:
-            continue
-        x_raw = ly[s:e] - ly[s]
-        x = np.maximum.accumulate(x_raw)
-        fix = float(np.max(x - x_raw))
-        L_l = float(llen[s]) if length_filled and llen[s] > 0 else default_length
-        L_f = float(flen[s]) if length_filled and flen[s] > 0 else default_length
-        meta: dict[str, Any] = {
-            "file": file_label, "clock": clock, "follower_id": key[0], "leader_id": key[1], "lane": int(lane[s]),
-            "start_frame": int(fr[s]), "end_frame": int(fr[e - 1]), "t_start_s": round(float(fr[s]) * dt, 3),
-            "leader_length_m": round(L_l, 4), "follower_length_m": round(L_f, 4),
-            "length_imputed": not (length_filled and llen[s] > 0),
-            "leader_class": int(lcls[s]), "follower_class": int(fcls[s]),
-        }
-        if fix > 0:
-            meta["x_monotone_fix_m"] = round(fix, 4)
-        if gtime is not None:
-            meta["global_time_ms"] = int(gtime[s])
-        if smoothed:
-            meta["smoothed"] = smoothed
-        ev = Event(f"{source}:{stem}:f{key[0]}_l{key[1]}_{k}", source, dt, x.astype(np.float64),
-                   np.maximum(lv[s:e], 0.0).astype(np.float64), la[s:e].astype(np.float64),
-                   follower_v0=float(v[s]), follower_gap0=float(ly[s] - y[s] - L_l), meta=meta,
-                   follower_gap=(ly[s:e] - y[s:e] - L_l).astype(np.float64))
-        ev.validate()
-        events.append(ev)
-    return events
-
-
-def read_ngsim_events(path: str | Path, *, units: Literal["ft", "m"] = "ft",
-                      lanes: Sequence[int] | None = DEFAULT_LANES,
-                      min_duration: float = DEFAULT_MIN_DURATION_S, smooth: bool = False,
-                      cutoff_hz: float = DEFAULT_CUTOFF_HZ, default_length: float = DEFAULT_VEHICLE_LENGTH_M,
-                      drop_lane_changers: bool = False, location: str | None = None, sort_frames: bool = False,
-                      check_units: bool = True, source: str = "ngsim") -> list[Event]:
-    """Read an NGSIM trajectory file and extract its car-following events.
-
-    See :func:`read_ngsim_table` (``units``, ``location``, ``sort_frames``, ``check_units``) and :func:`extract_events`
-    (the others) for the arguments.
-    """
-    table = read_ngsim_table(path, units=units, location=location, sort_frames=sort_frames, check_units=check_units)
-    return extract_events(table, lanes=lanes, min_duration=min_duration, smooth=smooth, cutoff_hz=cutoff_hz,
-                          default_length=default_length, drop_lane_changers=drop_lane_changers, source=source)

@@ -30,8 +30,9 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import scipy.io
 
-from akhcfs_sumo.data import ngsim
+from akhcfs_sumo.data import extract, ngsim
 from akhcfs_sumo.data.events import DT_NGSIM, Event
 from akhcfs_sumo.errors import DataError
 
@@ -111,14 +112,15 @@ def _leader_event(event_id: str, source: str, x: np.ndarray, v: np.ndarray, a: n
 
 def _read_csv(path: Path, **kw: Any) -> pd.DataFrame:
     try:
-        return pd.read_csv(path, **kw)
+        df: pd.DataFrame = pd.read_csv(path, **kw)
+        return df
     except FileNotFoundError:
         raise DataError(f"{path}: no such file") from None
     except Exception as exc:
         raise DataError(f"{path}: cannot parse as CSV ({_one_line(exc)})") from None
 
 
-def read_emd(path: str | Path, *, min_duration: float = ngsim.DEFAULT_MIN_DURATION_S) -> list[Event]:
+def read_emd(path: str | Path, *, min_duration: float = extract.DEFAULT_MIN_DURATION_S) -> list[Event]:
     """Read the EMD-reconstructed I-80 pairs (``df.csv.gz``, SI, one row per pair and frame).
 
     Each ``pair_id`` is sorted by ``frame_id`` and split where ``frame_id`` jumps (3 pairs have gaps; the
@@ -176,7 +178,7 @@ def teryzh_files(folder: str | Path) -> list[Path]:
     return files
 
 
-def read_teryzh(folder: str | Path, *, min_duration: float = ngsim.DEFAULT_MIN_DURATION_S) -> list[Event]:
+def read_teryzh(folder: str | Path, *, min_duration: float = extract.DEFAULT_MIN_DURATION_S) -> list[Event]:
     """Read the TeRyZh "precise" I-80 pairs (one CSV per pair, **feet**) into SI events.
 
     Files are de-duplicated by content (sha256 of the bytes): earlier extraction runs left byte-identical copies
@@ -193,6 +195,7 @@ def read_teryzh(folder: str | Path, *, min_duration: float = ngsim.DEFAULT_MIN_D
     if man.is_file():
         m = _read_csv(man)
         if {"path", "lane", "follower", "leader"} <= set(m.columns):
+            row: Any  # a named tuple of the manifest's columns (pandas types its fields as any scalar)
             for row in m.itertuples(index=False):
                 if isinstance(row.lane, (int, float)) and math.isfinite(row.lane):
                     lane_by_path[str(row.path)] = int(row.lane)
@@ -267,7 +270,7 @@ def _zhu_events(arrays: Sequence[Any], path: Path, prefix: str, source: str, min
     return events
 
 
-def read_zhu_mat(path: str | Path, *, min_duration: float = ngsim.DEFAULT_MIN_DURATION_S) -> list[Event]:
+def read_zhu_mat(path: str | Path, *, min_duration: float = extract.DEFAULT_MIN_DURATION_S) -> list[Event]:
     """Read Zhu et al.'s I-80 test events (``Velocity_control_testSet.mat``, variable ``validationData``).
 
     Each cell is N x 4 ``[spacing (m), v_follower, v_leader - v_follower, v_leader (m/s)]`` at 0.1 s. There are
@@ -276,8 +279,6 @@ def read_zhu_mat(path: str | Path, *, min_duration: float = ngsim.DEFAULT_MIN_DU
     acceleration by central differences of the speed, and the spacing is taken as the bumper-to-bumper gap.
     Event ids are ``zhu:vc_test:<index>`` (index into the cell array).
     """
-    import scipy.io
-
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: no such file")
@@ -294,7 +295,7 @@ def read_zhu_mat(path: str | Path, *, min_duration: float = ngsim.DEFAULT_MIN_DU
 
 
 def read_transfollower(path: str | Path, *, allow_gpl_pickle: bool = False,
-                       min_duration: float = ngsim.DEFAULT_MIN_DURATION_S) -> list[Event]:
+                       min_duration: float = extract.DEFAULT_MIN_DURATION_S) -> list[Event]:
     """Read a TransFollower ``.npy`` event file (same N x 4 format as :func:`read_zhu_mat`) -- opt-in only.
 
     These files come from a GPL-3.0 repository and are pickled numpy object arrays (loading a pickle can run
@@ -316,9 +317,9 @@ def read_transfollower(path: str | Path, *, allow_gpl_pickle: bool = False,
                        min_duration, {"licence": "GPL-3.0 (repository licence)"})
 
 
-def read_coifman(path: str | Path, *, lanes: Sequence[int] | None = ngsim.DEFAULT_LANES,
-                 min_duration: float = ngsim.DEFAULT_MIN_DURATION_S, smooth: bool = False,
-                 default_length: float = ngsim.DEFAULT_VEHICLE_LENGTH_M) -> list[Event]:
+def read_coifman(path: str | Path, *, lanes: Sequence[int] | None = extract.DEFAULT_LANES,
+                 min_duration: float = extract.DEFAULT_MIN_DURATION_S, smooth: bool = False,
+                 default_length: float = extract.DEFAULT_VEHICLE_LENGTH_M) -> list[Event]:
     """Read the Coifman & Li (2017) manual re-extraction (``.mat``, NGSIM column order, feet) via the extractor.
 
     The file has no vehicle lengths, so the gap uses ``default_length`` (meta ``length_imputed``). It is a careful
@@ -326,7 +327,7 @@ def read_coifman(path: str | Path, *, lanes: Sequence[int] | None = ngsim.DEFAUL
     """
     path = Path(path)
     table = ngsim.read_ngsim_table(path, units="ft")
-    events = ngsim.extract_events(table, lanes=lanes, min_duration=min_duration, smooth=smooth,
-                                  default_length=default_length, source="coifman", file_label=_label(path),
-                                  clock=I80_CLOCK)
+    events = extract.extract_events(table, lanes=lanes, min_duration=min_duration, smooth=smooth,
+                                    default_length=default_length, source="coifman", file_label=_label(path),
+                                    clock=I80_CLOCK)
     return events
