@@ -31,8 +31,6 @@ DEFERRED_IMPORTS: dict[tuple[str, str], str] = {
     ("akhcfs_sumo.sim", "libsumo"): "probing for SUMO's library: a missing libsumo is a SumoError naming the fix, "
                                     "and the platoon-model backend runs without it",
     ("akhcfs_sumo.sim", "sumo"): "probing for the sumo / sumo-gui binary of the eclipse-sumo wheel (PATH otherwise)",
-    ("akhcfs_sumo.controllers", "torch"): "the controllers run a numpy actor and import without torch (1-2 s); "
-                                          "torch only reads / writes the policy file",
     ("akhcfs_sumo.data.smoothing", "scipy"): "scipy.signal (~0.5 s to import) only for the opt-in smoothing, not "
                                              "on every `akhcfs` start through data.build",
 }
@@ -268,6 +266,17 @@ def test_no_function_level_import():
                     "heavy optional dependency deferred on purpose, add it to DEFERRED_IMPORTS in "
                     f"{Path(__file__).name} with the reason):\n  " + "\n  ".join(offenders)
                     + f"\nallowed now:\n  {allowed}", pytrace=False)
+
+
+def test_every_allowed_deferral_is_used():
+    used = {(where, top) for name, tree in TREES.items() for node, in_function in _imports(tree) if in_function
+            for top in _top_level(name, node) for where, pkg in DEFERRED_IMPORTS
+            if top == pkg and (name == where or name.startswith(where + "."))}
+    stale = [f"{where}: {pkg}" for where, pkg in DEFERRED_IMPORTS if (where, pkg) not in used]
+    if stale:
+        pytest.fail(f"{len(stale)} entr(y/ies) of DEFERRED_IMPORTS in {Path(__file__).name} that no function-level "
+                    "import uses any more (remove them, so that the list says what is deferred):\n  "
+                    + "\n  ".join(stale), pytrace=False)
 
 
 TEST_REF = re.compile(r"(?<![\w/.-])tests/((?:[\w.-]+/)*[\w.-]+\.py)\b")
