@@ -9,10 +9,15 @@ formula's twin, so a kernel is compiled as a whole while its source exists once.
 
 The twin runs the same source with the same IEEE operations (no ``fastmath``), so both give the same numbers;
 ``tests/test_jit.py`` checks a formula and its twin agree to the last bit.
+
+numba's on-disk cache checks only the timestamp of the file that defines a compiled function, while a twin
+inlines formulas from other files. So each twin's cache name carries a digest of the source files of every
+formula it reaches: editing any of them recompiles the twins that use it instead of loading stale code.
 """
 
 from __future__ import annotations
 
+import hashlib
 import types
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -50,9 +55,37 @@ def compiled(fn: Callable[..., Any]) -> Any:
         for name in fn.__code__.co_names:
             obj = env.get(name)
             if is_formula(obj):
-                env[name] = compiled(obj)  # type: ignore[arg-type]
+                env[name] = compiled(obj)
         clone = types.FunctionType(fn.__code__, env, fn.__name__, fn.__defaults__, fn.__closure__)
-        clone.__qualname__, clone.__module__, clone.__doc__ = fn.__qualname__, fn.__module__, fn.__doc__
+        clone.__qualname__ = f"{fn.__qualname__}_{_sources_digest(fn)}"
+        clone.__module__, clone.__doc__ = fn.__module__, fn.__doc__
         twin = njit(cache=True)(clone)
         _TWINS[fn] = twin
     return twin
+
+
+def _formula_closure(fn: Callable[..., Any], seen: set[Callable[..., Any]]) -> None:
+    """Collect ``fn`` and every formula it references, transitively."""
+    if fn in seen:
+        return
+    seen.add(fn)
+    for name in fn.__code__.co_names:
+        obj = fn.__globals__.get(name)
+        if is_formula(obj):
+            _formula_closure(obj, seen)
+
+
+def _sources_digest(fn: Callable[..., Any]) -> str:
+    """8 hex digits of the source files defining ``fn`` and the formulas it reaches."""
+    seen: set[Callable[..., Any]] = set()
+    _formula_closure(fn, seen)
+    h = hashlib.sha256()
+    for path in sorted({f.__code__.co_filename for f in seen}):
+        try:
+            with open(path, "rb") as fh:
+                h.update(fh.read())
+        except OSError:  # no source (frozen / zipped): the digest falls back to the bytecode
+            h.update(path.encode())
+        for f in sorted((f for f in seen if f.__code__.co_filename == path), key=lambda f: f.__qualname__):
+            h.update(f.__code__.co_code)
+    return h.hexdigest()[:8]
