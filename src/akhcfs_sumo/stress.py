@@ -37,16 +37,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.data.events import Event
+from akhcfs_sumo.sim.run import RunResult, Trace, head_start_position
 from akhcfs_sumo.vehicles.lag import lag_params, lag_step
-
-if TYPE_CHECKING:
-    from akhcfs_sumo.sim.run import RunResult, Trace
+from akhcfs_sumo.vehicles.platoon import initial_gap
 
 STRESS_SOURCE = "stress"
 """``Event.source`` of every stress event."""
@@ -185,9 +184,6 @@ def first_follower_avoidability(event: Event, n_followers: int, cfg: Config) -> 
     speed, at the initial gap, with zero acceleration, and brakes fully from step 0. The answer does not depend on
     the scenario (the head's start position cancels out).
     """
-    from akhcfs_sumo.sim.run import head_start_position
-    from akhcfs_sumo.vehicles.platoon import initial_gap
-
     x_head0 = head_start_position(event, n_followers, cfg)
     head_x = x_head0 + (np.asarray(event.x, dtype=float) - float(event.x[0]))
     x0 = x_head0 - initial_gap(float(event.v[0]), cfg) - cfg.vehicle.length

@@ -25,12 +25,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib.figure import Figure
+from torch.utils.tensorboard import SummaryWriter
+from tqdm import tqdm
 
 from akhcfs_sumo.agents.td3 import TD3Agent, TD3Config
 from akhcfs_sumo.config import Config, config_hash
 from akhcfs_sumo.data.events import Catalogue, Event
 from akhcfs_sumo.errors import CheckpointError, ConfigError, Terminated
-from akhcfs_sumo.experiment import write_atomic
+from akhcfs_sumo.io import atomic_write_bytes, atomic_write_text
 from akhcfs_sumo.mdp import normalised_observation, reward_params, step_reward
 from akhcfs_sumo.policy import save_policy
 from akhcfs_sumo.provenance import code_version, now_iso, versions
@@ -195,7 +198,7 @@ class Trainer:
     def save(self) -> None:
         """Write checkpoint.pt (agent) then trainer_state.json (both atomic; cross-checked on resume)."""
         self.agent.save(self.out / "checkpoint.pt")
-        write_atomic(self.out / "trainer_state.json", json.dumps(self._trainer_state()))
+        atomic_write_text(self.out / "trainer_state.json", json.dumps(self._trainer_state()))
 
     def resume(self) -> None:
         """Restore the agent and the trainer from ``out_dir``; CheckpointError if absent or inconsistent."""
@@ -232,8 +235,6 @@ class Trainer:
     # ------------------------------------------------------------------ main loop
     def train(self, until: int | None = None) -> None:
         """Train until ``until`` (default total_steps) transitions; checkpoints, evaluations, logs as scheduled."""
-        from tqdm import tqdm
-
         target = self.tcfg.total_steps if until is None else min(until, self.tcfg.total_steps)
         self.out.mkdir(parents=True, exist_ok=True)
         writer = _tb_writer(self.out / "tb")
@@ -306,9 +307,9 @@ class Trainer:
             w = csv.DictWriter(buf, fieldnames=keys)
             w.writeheader()
             w.writerows(self.log)
-            write_atomic(self.out / "train_log.csv", buf.getvalue())
+            atomic_write_text(self.out / "train_log.csv", buf.getvalue())
             plot_learning_curve(self.log, self.out / "learning_curve.png")
-        write_atomic(self.out / "train.json", json.dumps(self.record(), indent=2, default=str) + "\n")
+        atomic_write_text(self.out / "train.json", json.dumps(self.record(), indent=2, default=str) + "\n")
 
     def record(self) -> dict[str, Any]:
         """The training record: hyperparameters, seed, data/code versions, steps, wall time, evaluations."""
@@ -340,24 +341,16 @@ def _defer_signals(stop: list[int]) -> Any:
     return restore
 
 
-def _tb_writer(path: Path) -> Any:
-    """A TensorBoard SummaryWriter, or None when tensorboard is not installed."""
-    try:
-        from torch.utils.tensorboard import SummaryWriter
-    except ImportError:
-        return None
+def _tb_writer(path: Path) -> SummaryWriter:
+    """A TensorBoard SummaryWriter logging into ``path``."""
     return SummaryWriter(str(path))
 
 
 def plot_learning_curve(log: list[dict[str, Any]], path: Path) -> None:
     """Evaluation return and collisions against training steps, as a PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     steps = [r["env_steps"] for r in log]
-    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
+    fig = Figure(figsize=(10, 3.6))
+    ax = fig.subplots(1, 2)
     ax[0].plot(steps, [r.get("eval_mean_return", math.nan) for r in log], "o-", label="held-back, noise-free")
     ax[0].plot(steps, [r.get("train_return", math.nan) for r in log], ".-", alpha=0.6, label="training (noisy)")
     ax[0].set_xlabel("AV transitions")
@@ -372,11 +365,7 @@ def plot_learning_curve(log: list[dict[str, Any]], path: Path) -> None:
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".png.tmp")
-    tmp.write_bytes(buf.getvalue())
-    tmp.replace(path)
+    atomic_write_bytes(path, buf.getvalue())
 
 
 def export_policy(trainer: Trainer, path: Path) -> Path:

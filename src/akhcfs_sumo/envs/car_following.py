@@ -22,9 +22,10 @@ from gymnasium import spaces
 
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers.cacc import CACCController
-from akhcfs_sumo.data.events import Catalogue, Event
+from akhcfs_sumo.data.events import Catalogue, Event, load_catalogue
 from akhcfs_sumo.errors import ConfigError
 from akhcfs_sumo.mdp import normalised_observation, observation, reward_params, step_reward
+from akhcfs_sumo.paths import DEFAULT_CATALOGUE
 from akhcfs_sumo.scenarios import mixed_scenarios, parse_scenario
 from akhcfs_sumo.sim.backend import Backend, make_backend
 from akhcfs_sumo.sim.run import PlatoonRun
@@ -56,9 +57,6 @@ class CarFollowingEnv(gymnasium.Env):
         super().__init__()
         self.cfg = cfg or Config()
         if events is None:
-            from akhcfs_sumo.data.events import load_catalogue
-            from akhcfs_sumo.paths import DEFAULT_CATALOGUE
-
             events = load_catalogue(DEFAULT_CATALOGUE).subset("train")
         self.events = list(events)
         if not self.events:

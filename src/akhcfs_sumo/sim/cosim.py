@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import time
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -153,8 +154,6 @@ class SumoPlatoon:
 
     def _wait_for_gui_load(self, timeout_s: float = 60.0) -> None:
         """sumo-gui loads the network and routes in a thread: wait until they are there."""
-        import time
-
         ls = self.ls
         t_end = time.monotonic() + timeout_s
         while time.monotonic() < t_end:
