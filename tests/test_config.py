@@ -81,3 +81,32 @@ def test_missing_file():
 def test_digest_changes_with_config():
     assert Config().digest() == Config().digest()
     assert load_config(None, ["reward.x_max=80"]).digest() != Config().digest()
+
+
+def test_build_config_merges_the_controller_sections():
+    from akhcfs_sumo.config import AKHCFSConfig, PolicyConfig, build_config
+
+    ak = build_config("akhcfs")
+    assert ak.akhcfs == AKHCFSConfig()  # controllers/akhcfs.yaml's `akhcfs:` section holds the defaults
+    assert ak.policy == PolicyConfig(path="", actor_hidden=(32, 16))  # the actor size declared by td3.yaml
+    assert build_config("cacc") == build_config(None) == build_config("td3")
+    assert dataclasses.replace(ak, akhcfs=AKHCFSConfig()) == build_config(None)
+    c = build_config("akhcfs", None, ["akhcfs.horizon=4", "akhcfs.r_actions=[0.5, 2]", "policy.path=x.pt"])
+    assert c.akhcfs.horizon == 4 and c.akhcfs.r_actions == (0.5, 2.0) and c.policy.path == "x.pt"
+
+
+def test_akhcfs_keys_are_named(tmp_path: Path):
+    for overrides, match in ((["akhcfs.horizon=0"], r"'akhcfs\.horizon': must be >= 1"),
+                             (["akhcfs.mcts_iterations=0"], r"'akhcfs\.mcts_iterations'"),
+                             (["akhcfs.r_actions=[0.1, -1]"], r"'akhcfs\.r_actions'"),
+                             (["akhcfs.gamma=1.5"], r"'akhcfs\.gamma'"),
+                             (["akhcfs.mcts_random=2"], r"'akhcfs\.mcts_random'"),
+                             (["akhcfs.mcts_depth=K"], r"'akhcfs\.mcts_depth'"),
+                             (["akhcfs.horizonn=3"], r"'akhcfs\.horizonn'"),
+                             (["policy.actor_hidden=32"], r"'policy\.actor_hidden'")):
+        with pytest.raises(ConfigError, match=match):
+            load_config(None, overrides)
+    p = tmp_path / "c.yaml"
+    p.write_text("akhcfs:\n  kalman_iterations: twice\n")
+    with pytest.raises(ConfigError, match=r"'akhcfs\.kalman_iterations'"):
+        load_config(p)

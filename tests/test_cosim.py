@@ -15,7 +15,9 @@ from akhcfs_sumo.controllers.base import Controller
 from akhcfs_sumo.errors import RoadTooShortError
 from akhcfs_sumo.paths import SUMO_NET_DIR
 from akhcfs_sumo.scenarios import mixed_scenarios
-from akhcfs_sumo.sim.run import ModelBackend, head_start_position, run_event
+from akhcfs_sumo.sim.backend import make_backend
+from akhcfs_sumo.sim.model import ModelBackend
+from akhcfs_sumo.sim.run import head_start_position, run_event
 from conftest import make_event
 
 TOL = 1e-9
@@ -34,7 +36,7 @@ def stop_and_go_event():
 
 def compare(event, scenario, cfg, controller="cacc"):
     """Run SUMO, then the model fed with SUMO's head trajectory; return (max |dx|, max |dv|, sumo result)."""
-    res = run_event(event, scenario, make_controller(controller, cfg), cfg)
+    res = run_event(event, scenario, make_controller(controller, cfg), cfg, backend=make_backend("sumo", cfg))
     tr = res.trace
     mod = run_event(event, scenario, make_controller(controller, cfg), cfg,
                     backend=ModelBackend(cfg, tr.x[:, 0], tr.v[:, 0]), max_steps=res.steps)
@@ -45,7 +47,7 @@ def compare(event, scenario, cfg, controller="cacc"):
 def test_leader_replay_is_exact(sine_event, cfg):
     ev = stop_and_go_event()
     for e in (sine_event, ev):
-        res = run_event(e, "HAAA", make_controller("cacc", cfg), cfg)
+        res = run_event(e, "HAAA", make_controller("cacc", cfg), cfg, backend=make_backend("sumo", cfg))
         x0 = head_start_position(e, 4, cfg)
         rec = e.x[: res.steps + 1] - e.x[0] + x0
         assert np.abs(res.trace.x[:, 0] - rec).max() <= 1e-6
@@ -56,6 +58,26 @@ def test_sumo_and_model_agree_on_synthetic_stop_and_go(scenario, cfg):
     dx, dv, res = compare(stop_and_go_event(), scenario, cfg)
     assert res.steps > 400
     assert dx <= TOL and dv <= TOL, (dx, dv)
+
+
+@pytest.mark.parametrize("controller", ["td3", "hcfs", "akhcfs"])
+@pytest.mark.parametrize("scenario", ["HAAA", "AHAH", "AAAA"])
+def test_sumo_and_model_agree_under_the_learned_and_hybrid_controllers(controller, scenario, cfg):
+    """The same exactness with AVs driven by TD3, HCFS and AK-HCFS (their commands feed back into the humans)."""
+    dx, dv, res = compare(stop_and_go_event(), scenario, cfg, controller)
+    assert res.steps > 400 and not res.collision
+    assert dx <= TOL and dv <= TOL, (dx, dv)
+
+
+def test_backend_factory(cfg):
+    from akhcfs_sumo.errors import ConfigError
+    from akhcfs_sumo.sim.cosim import SumoPlatoon, road_length
+
+    sumo, model = make_backend("sumo", cfg), make_backend("model", cfg)
+    assert isinstance(sumo, SumoPlatoon) and isinstance(model, ModelBackend)
+    assert sumo.road_length == road_length() and model.road_length == float("inf")
+    with pytest.raises(ConfigError, match=r"unknown backend 'carla'.*sumo, model"):
+        make_backend("carla", cfg)
 
 
 def test_sumo_and_model_agree_on_catalogue_events(catalogue, cfg):
@@ -73,9 +95,10 @@ def test_sumo_and_model_agree_on_catalogue_events(catalogue, cfg):
 
 def test_catalogue_leader_replay_every_test_event(catalogue, cfg):
     ctl = make_controller("cacc", cfg)
+    backend = make_backend("sumo", cfg)
     worst = 0.0
     for ev in catalogue.subset("test"):
-        res = run_event(ev, "HAAA", ctl, cfg)
+        res = run_event(ev, "HAAA", ctl, cfg, backend=backend)
         x0 = head_start_position(ev, 4, cfg)
         err = np.abs(res.trace.x[:, 0] - (ev.x[: res.steps + 1] - ev.x[0] + x0)).max()
         worst = max(worst, err)
@@ -101,8 +124,9 @@ class NaNController(Controller):
 def test_collision_ends_the_run_with_step_and_pair(cfg):
     t = np.arange(0.0, 30.0, 0.1)
     ev = make_event(np.full_like(t, 10.0), "syn:const")
-    res = run_event(ev, "HAHH", FullThrottle(), cfg)
-    assert res.collision and res.collision_pair == ("f2_A", "f1_H")
+    res = run_event(ev, "HAHH", FullThrottle(), cfg, backend=make_backend("sumo", cfg))
+    assert res.collision and res.collision_pair == ("f2_A", "f1_H") and res.collision_follower == 2
+    assert res.collision_source == "gap"
     assert res.steps == res.collision_step < res.n_steps_event
     gaps = res.trace.gaps
     assert gaps[-1, 1] <= 0.0 and (gaps[:-1, 1] > 0.0).all()
@@ -110,13 +134,16 @@ def test_collision_ends_the_run_with_step_and_pair(cfg):
     from akhcfs_sumo.config import load_config
 
     cfg2 = load_config(None, ["sim.collision_gap=-100"])
-    res2 = run_event(ev, "HAHH", FullThrottle(), cfg2)
+    res2 = run_event(ev, "HAHH", FullThrottle(), cfg2, backend=make_backend("sumo", cfg2))
     assert res2.collision and res2.collision_source == "sumo" and res2.collision_step == res.collision_step
-    assert res2.collision_pair == ("f2_A", "f1_H")
+    assert res2.collision_pair == ("f2_A", "f1_H") and res2.collision_follower == 2
+    # the model backend reports no collision itself: its run ends on the same gap check
+    res3 = run_event(ev, "HAHH", FullThrottle(), cfg, backend=ModelBackend(cfg))
+    assert (res3.collision_step, res3.collision_follower, res3.collision_source) == (res.collision_step, 2, "gap")
 
 
 def test_nan_command_falls_back_to_braking_and_is_counted(cfg, sine_event):
-    res = run_event(sine_event, "HAAA", NaNController(), cfg, max_steps=30)
+    res = run_event(sine_event, "HAAA", NaNController(), cfg, backend=make_backend("sumo", cfg), max_steps=30)
     assert res.n_nonfinite_commands == 30 * 3
     assert np.all(np.diff(res.trace.v[:, 1:][:, 1:], axis=0) <= 1e-12)  # AVs only brake
 
@@ -124,11 +151,16 @@ def test_nan_command_falls_back_to_braking_and_is_counted(cfg, sine_event):
 def test_road_too_short_is_refused(cfg):
     ev = make_event(np.full(2000, 30.0), "syn:long")  # 200 s at 30 m/s = 6 km
     with pytest.raises(RoadTooShortError, match=r"syn:long.*needs .* m of road"):
-        run_event(ev, "HAAA", make_controller("cacc", cfg), cfg)
+        run_event(ev, "HAAA", make_controller("cacc", cfg), cfg, backend=make_backend("sumo", cfg))
+    # the model's road has no end; an explicit road length is checked whatever the backend
+    assert run_event(ev, "HAAA", make_controller("cacc", cfg), cfg, backend=ModelBackend(cfg), max_steps=2).steps == 2
+    with pytest.raises(RoadTooShortError, match="syn:long"):
+        run_event(ev, "HAAA", make_controller("cacc", cfg), cfg, backend=ModelBackend(cfg), road=3000.0)
 
 
 def test_initial_conditions(cfg, sine_event):
-    res = run_event(sine_event, "AHAH", make_controller("cacc", cfg), cfg, max_steps=1)
+    res = run_event(sine_event, "AHAH", make_controller("cacc", cfg), cfg, backend=make_backend("sumo", cfg),
+                    max_steps=1)
     v0 = sine_event.v[0]
     np.testing.assert_allclose(res.trace.v[0], v0)
     np.testing.assert_allclose(res.trace.gaps[0], 0.6 * v0)

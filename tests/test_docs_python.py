@@ -21,10 +21,13 @@ from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers import make_controller
 from akhcfs_sumo.data.events import load_catalogue
 from akhcfs_sumo.paths import DEFAULT_CATALOGUE
-from akhcfs_sumo.sim.run import ModelBackend, run_event
+from akhcfs_sumo.controllers import available
+from akhcfs_sumo.sim.backend import make_backend
+from akhcfs_sumo.sim.run import run_event
 cfg = Config()
+assert "my_acc" in available()
 res = run_event(load_catalogue(DEFAULT_CATALOGUE).subset("test")[0], "HAAA", make_controller("my_acc", cfg), cfg,
-                backend=ModelBackend(cfg))
+                backend=make_backend("model", cfg))
 assert res.steps > 100
 print("my_acc ran", res.steps, "steps")
 """,

@@ -9,7 +9,8 @@ import pytest
 
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers import make_controller
-from akhcfs_sumo.sim.run import ModelBackend, Trace, head_start_position, run_event
+from akhcfs_sumo.sim.model import ModelBackend
+from akhcfs_sumo.sim.run import Trace, head_start_position, run_event
 from akhcfs_sumo.stress import (
     BRAKE_DECELS,
     BRAKE_SPEEDS,
@@ -155,6 +156,7 @@ def test_avoidability_of_a_real_run_matches_the_event_check(cfg):
     ev = braking_event(9.0, 30.0)
     res = run_event(ev, "AAAA", make_controller("cacc", cfg), cfg, backend=ModelBackend(cfg))
     assert res.collision and res.collision_pair[0].startswith("f1_")
+    assert res.collision_follower == 1 and res.collision_source == "gap"
     # follower 1's check through the trace equals the event-level check (the head replays the event exactly)
     r_tr = follower_avoidability(res.trace, 1, cfg, event=ev)
     r_ev = first_follower_avoidability(ev, 4, cfg)

@@ -8,7 +8,7 @@ import gymnasium
 import numpy as np
 import pytest
 
-from akhcfs_sumo.agents.td3 import TD3Config
+from akhcfs_sumo.agents import TD3Config
 from akhcfs_sumo.cli import main
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.data.events import Catalogue
@@ -117,7 +117,8 @@ def test_env_reward_matches_experiment_metric(catalogue, cfg):
     from akhcfs_sumo.controllers.cacc import CACCController
     from akhcfs_sumo.envs.car_following import CarFollowingEnv
     from akhcfs_sumo.metrics import follower_metrics
-    from akhcfs_sumo.sim.run import ModelBackend, run_event
+    from akhcfs_sumo.sim.model import ModelBackend
+    from akhcfs_sumo.sim.run import run_event
 
     ev = next(iter(catalogue.subset("train")))
     env = CarFollowingEnv(events=[ev], scenarios=["HAA"], ego="first")

@@ -136,7 +136,7 @@ def _ttc_loop(x_error: Any, v_error: Any, out: Any) -> None:
 @formula
 def _reward_loop(x_error: Any, v_error: Any, v_ego: Any, v_error_0: Any, jerk: Any, p: RewardParams,
                  out: Any) -> None:
-    for i in range(out.shape[0]):
+    for i in range(out.shape[1]):
         terms = reward_terms(x_error[i], v_error[i], v_ego[i], v_error_0[i], jerk[i], p)
         out[0, i], out[1, i], out[2, i], out[3, i] = terms
         out[4, i] = terms[0] + terms[1] + terms[2] + terms[3]  # Eq. (15)

@@ -13,9 +13,9 @@ import torch
 from gymnasium import spaces
 from gymnasium.wrappers import TimeLimit
 
-from akhcfs_sumo.agents import TD3Agent, TD3Config, evaluate, train_on_env
-from akhcfs_sumo.agents import td3 as td3mod
+from akhcfs_sumo.agents import TD3Agent, TD3Config, evaluate, networks, train_on_env
 from akhcfs_sumo.errors import CheckpointError, ConfigError
+from akhcfs_sumo.policy import act as policy_act
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -193,6 +193,11 @@ def test_export_numpy_equals_torch(activation: str) -> None:
     for o in obs[:8]:
         assert np.max(np.abs(exp.forward(o) - ref[obs.tolist().index(o.tolist())])) < 1e-6
         assert np.allclose(exp(o), agent.act(o, explore=False), atol=1e-6)
+    # the snapshot is evaluated by the package's one actor forward pass (akhcfs_sumo.policy.act)
+    net = exp.net()
+    assert list(net.dims) == [2, 32, 16, 1] and net.relu is (activation == "relu")
+    np.testing.assert_array_equal(exp.forward(obs), policy_act(exp.net(normalised=True), obs))
+    np.testing.assert_array_equal(exp(obs), policy_act(net, obs).astype(np.float32))
     # a snapshot: later training does not change it
     w0 = exp.weights[0].copy()
     train_on_env(line_env(), agent, 100)
@@ -267,7 +272,7 @@ def test_td_target_bootstraps_unless_terminated() -> None:
     rows = torch.from_numpy(agent.buffer.data[:2].copy()).view(1, 2, -1)
     with torch.no_grad():
         y = agent._td_targets(rows, torch.zeros(1, 2, 1))[0, :, 0]
-        pi2 = td3mod._forward(agent._aw_t, agent._ab_t, agent._a_act, True, torch.from_numpy(s2[None]))
+        pi2 = networks._forward(agent._aw_t, agent._ab_t, agent._a_act, True, torch.from_numpy(s2[None]))
     q2 = agent.critic_torch(s2[None], agent.scale_action(pi2.numpy()), target=True)[:, 0, 0]
     assert y[0].item() == pytest.approx(1.5 + 0.9 * min(q2[0].item(), q2[1].item()), abs=1e-5)
     assert y[1].item() == pytest.approx(1.5, abs=1e-7)
@@ -307,12 +312,12 @@ def test_hand_written_gradients_equal_autograd(activation: str) -> None:
     train_on_env(line_env(), agent, 60)
     rows = agent.buffer.sample(np.random.default_rng(0), 1, 16)[0]
     y = torch.randn(16, 1)
-    act = td3mod._TORCH_ACT[activation]
+    act = networks._TORCH_ACT[activation]
     # critic: autograd on a copy
     cp = agent.critic.clone().requires_grad_(True)
     ws, bs = agent._c_layout.views(cp)
     x = rows[:, agent.buffer.sl_obs_act].unsqueeze(0).expand(2, -1, -1)
-    loss = (td3mod._forward(ws, bs, act, False, x) - y).square().sum() / 16
+    loss = (networks._forward(ws, bs, act, False, x) - y).square().sum() / 16
     (g_ref,) = torch.autograd.grad(loss, cp)
     agent._critic_step(rows, y)
     torch.testing.assert_close(agent._critic_grad, g_ref, rtol=1e-5, atol=1e-7)
@@ -322,8 +327,8 @@ def test_hand_written_gradients_equal_autograd(activation: str) -> None:
     ap = agent.actor.clone().requires_grad_(True)
     aw, ab = agent._a_layout.views(ap)
     obs = rows[:, agent.buffer.sl_obs]
-    pi = td3mod._forward(aw, ab, act, True, obs)
-    q1 = td3mod._forward([w[0] for w in ws], [b[0] for b in bs], act, False, torch.cat((obs, pi), 1))
+    pi = networks._forward(aw, ab, act, True, obs)
+    q1 = networks._forward([w[0] for w in ws], [b[0] for b in bs], act, False, torch.cat((obs, pi), 1))
     (g_ref,) = torch.autograd.grad(-q1.mean(), ap)
     agent._actor_step(rows)
     torch.testing.assert_close(agent._actor_grad, g_ref, rtol=1e-5, atol=1e-7)
@@ -333,7 +338,7 @@ def test_adam_matches_torch_optim() -> None:
     p = torch.randn(50)
     g = torch.zeros(50)
     ref_p = p.clone().requires_grad_(True)
-    mine = td3mod._Adam(p, g, 1e-3)
+    mine = networks._Adam(p, g, 1e-3)
     ref = torch.optim.Adam([ref_p], lr=1e-3)
     gen = torch.Generator().manual_seed(0)
     for _ in range(30):

@@ -57,7 +57,8 @@ def idm_candidate_speed(v: float, v_lead: float, gap: float, p: IDMParams, respe
     two_sqrt_ab = 2.0 * math.sqrt(p.accel * p.decel)
     s0 = p.min_gap if respect_min_gap else 0.0
     d_star = s0 + max(0.0, v * p.tau + v * (v - v_lead) / two_sqrt_ab)  # Eq. (24)
-    acc = p.accel * (1.0 - (v / p.v_desired) ** p.delta - (d_star / max(gap, MIN_GAP_DIVISOR)) ** 2)  # Eq. (23)
+    r = d_star / max(gap, MIN_GAP_DIVISOR)  # squared as r * r: Python's r ** 2 is libm pow, numba's is r * r
+    acc = p.accel * (1.0 - (v / p.v_desired) ** p.delta - r * r)  # Eq. (23)
     return max(0.0, v + acc * p.dt)
 
 
