@@ -12,11 +12,13 @@ from pathlib import Path
 
 import pandas as pd
 
-from akhcfs_sumo.cli import build_config
+from akhcfs_sumo.config import build_config
 from akhcfs_sumo.data.events import load_catalogue
-from akhcfs_sumo.experiment import ExperimentSpec, format_table, run_experiment, write_atomic
+from akhcfs_sumo.experiment import ExperimentSpec, run_experiment
+from akhcfs_sumo.io import atomic_write_text as write_atomic
 from akhcfs_sumo.paths import DEFAULT_CATALOGUE, EXPERIMENTS_DIR
 from akhcfs_sumo.scenarios import mixed_scenarios
+from akhcfs_sumo.sweep.summary import format_table
 
 VARIANTS: dict[str, tuple[dict, list[str]]] = {
     "default (M=10, R 1e-4..1, full reward, depth N)": ({}, []),

@@ -144,7 +144,7 @@ def test_bad_policy_file_exit_2_nothing_written(tmp_path, capsys, monkeypatch):
     renamed.write_text("plain text renamed to .pt")
     cases["text renamed .pt"] = (renamed, "not a readable")
     from akhcfs_sumo.agents.td3 import TD3Agent, TD3Config
-    from akhcfs_sumo.controllers.td3 import save_policy
+    from akhcfs_sumo.policy import save_policy
 
     actor = TD3Agent(5, 1, -3.0, 3.0, TD3Config(actor_hidden=(64, 64))).export_actor_numpy()
     other = save_policy(tmp_path / "other.pt", list(actor.weights), list(actor.biases), "tanh", -3.0, 3.0, {})

@@ -68,17 +68,17 @@ def test_sumo_failure_mid_run_keeps_finished_runs_and_resumes(monkeypatch, capsy
 
 
 def test_disk_full_while_writing_results(monkeypatch, capsys, tmp_path):
-    import akhcfs_sumo.experiment as experiment
+    import akhcfs_sumo.io as aio
 
     out = tmp_path / "exp"
-    real = experiment.write_atomic
+    real = aio.atomic_write_bytes
 
-    def full(path, text):
+    def full(path, data):
         if Path(path).name == "results.csv":
             raise OSError(errno.ENOSPC, "No space left on device", str(path))
-        return real(path, text)
+        return real(path, data)
 
-    monkeypatch.setattr(experiment, "write_atomic", full)
+    monkeypatch.setattr(aio, "atomic_write_bytes", full)
     args = ["experiment", "--events", "2", "--out", str(out), "--no-progress"]
     code = main(args)
     err = capsys.readouterr().err.strip()
@@ -86,7 +86,7 @@ def test_disk_full_while_writing_results(monkeypatch, capsys, tmp_path):
     assert not (out / "results.csv").exists() and not list(out.glob(".*.tmp"))
     for p in (out / "runs").glob("*.json"):
         json.loads(p.read_text())  # every record complete
-    monkeypatch.setattr(experiment, "write_atomic", real)
+    monkeypatch.setattr(aio, "atomic_write_bytes", real)
     assert main(args) == 0 and len(pd.read_csv(out / "results.csv")) == 2 * 4
 
 

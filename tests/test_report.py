@@ -9,10 +9,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from akhcfs_sumo.cli import add_report_parser
 from akhcfs_sumo.errors import UserError
 from akhcfs_sumo.report import (
     PAPER_STATS,
-    add_report_parser,
     build_report,
     choose_case1,
     differences,

@@ -74,7 +74,7 @@ def test_pickled_checkpoint_is_refused(tmp_path: Path):
 
 
 def test_run_record_names_stay_inside_the_output_folder():
-    from akhcfs_sumo.experiment import run_key
+    from akhcfs_sumo.sweep.tasks import run_key
 
     key = run_key("cacc", "HAAA", "../../../etc/passwd:evil/x", 0, "abc")
     assert "/" not in key and ".." not in key and "\\" not in key

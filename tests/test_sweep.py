@@ -20,17 +20,17 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from akhcfs_sumo.cli import add_evaluate_parser, parse_seeds
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers import make_controller
 from akhcfs_sumo.errors import ConfigError, ScenarioError, UserError
-from akhcfs_sumo.sim.run import ModelBackend, RunResult, Trace, run_event
+from akhcfs_sumo.sim.model import ModelBackend
+from akhcfs_sumo.sim.run import RunResult, Trace, run_event
 from akhcfs_sumo.stress import braking_event
 from akhcfs_sumo.sweep import (
     SweepError,
-    add_evaluate_parser,
     case2_event,
     energy_rows,
-    parse_seeds,
     read_record,
     run_record,
     run_sweep,
@@ -45,7 +45,7 @@ TABLES = ("results.csv", "runs.csv", "failed.csv")
 PLUGIN = textwrap.dedent('''
     """Controllers for the sweep tests: slow (to be interrupted), raising, and killing their own worker."""
     import os, signal, time
-    from akhcfs_sumo.controllers.base import register
+    from akhcfs_sumo.controllers import register
     from akhcfs_sumo.controllers.cacc import CACCController
 
     @register("slow_cacc")
@@ -426,3 +426,22 @@ def test_ray_backend_equals_process_backend(plugin_dir, reference, tmp_path):
     log, _ = p.communicate(timeout=300)
     assert p.returncode == 0, log
     assert tables(out) == reference
+
+
+def test_experiment_is_the_sweep_with_one_controller(tmp_path, catalogue):
+    """`akhcfs experiment` runs the sweep's tasks in-process: the same record keys and the same numbers."""
+    from akhcfs_sumo.config import build_config
+    from akhcfs_sumo.experiment import ExperimentSpec, run_experiment
+    from akhcfs_sumo.sweep import EXPERIMENT_COLUMNS
+
+    evs = tuple(list(catalogue.subset("test"))[:2])
+    spec = ExperimentSpec("cacc", ("HAAA", "AHAA"), evs, 0, tmp_path / "exp", catalogue.data_version, "data/catalogue",
+                          "test")
+    exp = run_experiment(spec, build_config("cacc", None, []), progress=False)
+    assert list(exp.columns) == EXPERIMENT_COLUMNS and len(exp) == 2 * 2 * 4
+    sw = run_sweep(["cacc"], ["HAAA", "AHAA"], list(evs), [0], tmp_path / "sw", workers=1, progress=False)
+    assert sorted(p.name for p in (tmp_path / "exp" / "runs").glob("*.json")) == \
+        sorted(p.name for p in (tmp_path / "sw" / "runs").glob("*.json"))
+    cols = [c for c in EXPERIMENT_COLUMNS if c != "wall_s"]
+    pd.testing.assert_frame_equal(exp[cols], sw[cols].sort_values(["scenario", "event_id", "follower"],
+                                                                  kind="stable").reset_index(drop=True))

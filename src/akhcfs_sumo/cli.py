@@ -1,17 +1,51 @@
-"""The ``akhcfs`` command line. Every subcommand has ``--help``; bad input exits with status 2 and one line."""
+"""The ``akhcfs`` command line. Every subcommand has ``--help``; bad input exits with status 2 and one line.
+
+The command line only parses arguments and calls the library: configuration (:func:`~akhcfs_sumo.config.
+build_config`) and events (:func:`~akhcfs_sumo.data.build.load_data`), then the experiment
+(:mod:`akhcfs_sumo.experiment`), the sweep (:mod:`akhcfs_sumo.sweep`), the report (:mod:`akhcfs_sumo.report`),
+training (:mod:`akhcfs_sumo.train`), the GUI run or the benchmarks (:mod:`akhcfs_sumo.bench`).
+"""
 
 from __future__ import annotations
 
 import argparse
 import os
+import shutil
+import signal
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
-from akhcfs_sumo.config import build_config
-from akhcfs_sumo.data.build import load_data
+import numpy as np
+
+from akhcfs_sumo.bench import main as bench_main
+from akhcfs_sumo.config import apply_overrides, build_config, from_dict, parse_override, read_yaml
+from akhcfs_sumo.controllers import available, make_controller
+from akhcfs_sumo.data.build import build_default_catalogue, load_data
 from akhcfs_sumo.errors import ConfigError, Terminated, UserError
-from akhcfs_sumo.paths import CONTROLLERS_DIR, DEFAULT_CATALOGUE, DEFAULT_SHARED, EXPERIMENTS_DIR
+from akhcfs_sumo.experiment import ExperimentSpec, compare_controllers, run_experiment
+from akhcfs_sumo.io import atomic_write_text
+from akhcfs_sumo.paths import CONTROLLERS_DIR, DEFAULT_CATALOGUE, DEFAULT_SHARED, RESULTS_DIR
+from akhcfs_sumo.report import build_report
+from akhcfs_sumo.scenarios import expand_scenarios, mixed_scenarios, parse_scenario
+from akhcfs_sumo.sim.cosim import SumoPlatoon
+from akhcfs_sumo.sim.run import run_event
+from akhcfs_sumo.stress import stress_events
+from akhcfs_sumo.sweep import BACKENDS, SweepError, run_sweep, select_events
+from akhcfs_sumo.sweep.summary import format_table, summary_table
+from akhcfs_sumo.sweep.tasks import import_plugins
+from akhcfs_sumo.train import TrainConfig, Trainer, export_policy
+
+DEFAULT_DATA = str(DEFAULT_CATALOGUE.relative_to(DEFAULT_CATALOGUE.parents[1]))
+"""How the shipped catalogue is named in the provenance of a result (``data/catalogue``)."""
+
+
+def _plain_name(name: str | None, option: str = "--name") -> str:
+    """``name`` if it is a plain folder name, else a UserError."""
+    if not name or any(c in name for c in "/\\") or name.startswith("."):
+        raise UserError(f"{option} {name!r}: must be a plain folder name")
+    return name
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -26,16 +60,6 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 
 def cmd_experiment(args: argparse.Namespace) -> int:
     """Run a controller on every event of a split in the given scenarios."""
-    from akhcfs_sumo.controllers import available
-    from akhcfs_sumo.experiment import (
-        ExperimentSpec,
-        format_table,
-        run_experiment,
-        select_events,
-        summary_table,
-    )
-    from akhcfs_sumo.scenarios import expand_scenarios
-
     scenarios = expand_scenarios(args.scenario, n_followers=args.followers)
     controller = args.controller.lower()
     if controller not in available():
@@ -45,16 +69,12 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     events = select_events(cat, args.split if (cat.split_of or args.split == "all") else "all", args.events,
                            args.event_id)
     name = args.name or f"{controller}_{'-'.join(scenarios) if len(scenarios) < 4 else 'all'}"
-    if any(c in name for c in "/\\") or name.startswith("."):
-        raise UserError(f"--name {name!r}: must be a plain folder name")
-    out = Path(args.out) if args.out else EXPERIMENTS_DIR / "results" / name
+    _plain_name(name)
+    out = Path(args.out) if args.out else RESULTS_DIR / name
     spec = ExperimentSpec(controller, tuple(scenarios), tuple(events), args.seed or 0, out, cat.data_version,
-                          args.data or str(DEFAULT_CATALOGUE.relative_to(DEFAULT_CATALOGUE.parents[1])),
-                          args.split)
+                          args.data or DEFAULT_DATA, args.split)
     options = {}
     for text in args.controller_set:
-        from akhcfs_sumo.config import parse_override
-
         keys, value = parse_override(text)
         if len(keys) != 1:
             raise ConfigError(f"--controller-set {text!r}: expected KEY=VALUE with a plain key")
@@ -70,13 +90,6 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
 def cmd_gui(args: argparse.Namespace) -> int:
     """Open sumo-gui on one run (same code path as the headless run)."""
-    import time
-
-    from akhcfs_sumo.controllers import make_controller
-    from akhcfs_sumo.scenarios import parse_scenario
-    from akhcfs_sumo.sim.cosim import SumoPlatoon
-    from akhcfs_sumo.sim.run import run_event
-
     scenario = parse_scenario(args.scenario)
     cfg = build_config(args.controller, args.config, args.overrides)
     cat = load_data(args.data)
@@ -110,15 +123,11 @@ def cmd_gui(args: argparse.Namespace) -> int:
 def cmd_data(args: argparse.Namespace) -> int:
     """Build the shipped catalogue from ../shared, or describe a catalogue / data file."""
     if args.data_cmd == "build":
-        from akhcfs_sumo.data.build import build_default_catalogue
-
         cat = build_default_catalogue(Path(args.shared), Path(args.out), seed=args.seed)
         counts = {s: sum(1 for v in cat.split_of.values() if v == s) for s in sorted(set(cat.split_of.values()))}
         print(f"catalogue: {len(cat)} events {counts}, data version {cat.data_version}, written to {args.out}")
         return 0
     cat = load_data(args.data)
-    import numpy as np
-
     durations = np.array([e.duration for e in cat])
     print(f"{len(cat)} events, data version {cat.data_version}")
     if cat.split_of:
@@ -135,9 +144,6 @@ def cmd_data(args: argparse.Namespace) -> int:
 
 def cmd_train(args: argparse.Namespace) -> int:
     """Train the TD3 car-following policy; export it to controllers/td3_policy.pt."""
-    from akhcfs_sumo.config import apply_overrides, from_dict, read_yaml
-    from akhcfs_sumo.train import TrainConfig, Trainer, export_policy
-
     tpath = Path(args.train_config)
     data = read_yaml(tpath).get("train", {}) if tpath.is_file() else {}
     if tpath.is_file() and set(read_yaml(tpath)) - {"train"}:
@@ -157,8 +163,6 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise UserError(f"{out} already holds a training; use --resume to continue it or --force to restart")
     trainer.train()
     if args.export:
-        import shutil
-
         best = out / "best_policy.pt"
         if args.select == "best" and best.is_file():  # the policy of the best held-back evaluation
             Path(args.export).parent.mkdir(parents=True, exist_ok=True)
@@ -179,30 +183,150 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """Compare controllers from experiment result folders; print and optionally write a Markdown table."""
-    from akhcfs_sumo.experiment import compare_controllers, format_table, write_atomic
-
     tab = compare_controllers([Path(p) for p in args.results])
     text = format_table(tab)
     print(text)
     if args.out:
         header = args.title + "\n\n" if args.title else ""
-        write_atomic(Path(args.out), header + text + "\n")
+        atomic_write_text(Path(args.out), header + text + "\n")
     return 0
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
     """Print the mixed scenarios."""
-    from akhcfs_sumo.scenarios import mixed_scenarios
-
     print(" ".join(mixed_scenarios(args.followers)))
     return 0
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
     """Run the benchmarks and write benchmarks/results.json and benchmarks/RESULTS.md."""
-    from akhcfs_sumo.bench import main as bench_main
-
     return bench_main(quick=args.quick, out_dir=Path(args.out))
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``0``, ``0,1,2`` or ``0-4`` (inclusive) -> list of seeds; SweepError otherwise."""
+    out: list[int] = []
+    for part in str(text).split(","):
+        p = part.strip()
+        if not p:
+            continue
+        try:
+            if "-" in p[1:]:
+                a, b = p.split("-", 1) if not p.startswith("-") else (p, "")
+                lo, hi = int(a), int(b)
+                if hi < lo:
+                    raise ValueError
+                out.extend(range(lo, hi + 1))
+            else:
+                out.append(int(p))
+        except ValueError:
+            raise SweepError(f"--seeds {text!r}: expected integers, e.g. 0 or 0,1,2 or 0-4") from None
+    if not out:
+        raise SweepError(f"--seeds {text!r}: no seed given")
+    return list(dict.fromkeys(out))
+
+
+def add_evaluate_parser(sub: Any) -> argparse.ArgumentParser:
+    """Add the ``evaluate`` subcommand to an argparse subparsers object (``akhcfs evaluate``)."""
+    e: argparse.ArgumentParser = sub.add_parser(
+        "evaluate", help="the paper-scale evaluation sweep (controllers x scenarios x events x seeds, in parallel)",
+        description="Every (controller, scenario, event, seed) of the test split in parallel worker processes "
+                    "(or on Ray); resumable; writes experiments/results/<name>/ (runs/, results.csv, runs.csv, "
+                    "failed.csv, sweep.json). Build the report with `akhcfs report --name NAME`.")
+    e.add_argument("--controllers", default="td3,hcfs,akhcfs,cacc", help="comma list of controller names")
+    e.add_argument("--scenarios", default="all", help="H/A strings (comma list) or 'all' (15 four-follower ones)")
+    e.add_argument("--followers", type=int, default=4, help="followers per platoon for 'all' (3 or 4)")
+    e.add_argument("--split", default="test", help="train, test or all")
+    e.add_argument("--events", type=int, default=None, metavar="N", help="only the first N events of the split")
+    e.add_argument("--event-id", action="append", default=None, metavar="ID", help="only this event (repeatable)")
+    e.add_argument("--seeds", default="0", help="seeds: 0, 0,1,2 or 0-4")
+    e.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="worker processes")
+    e.add_argument("--backend", choices=BACKENDS, default="process",
+                   help="process (multiprocessing) or ray (joins RAY_ADDRESS when set, else a local Ray)")
+    e.add_argument("--stress", action="store_true", help="also run the synthetic stress events (akhcfs_sumo.stress)")
+    e.add_argument("--stress-only", action="store_true", help="run only the stress events")
+    e.add_argument("--name", default="evaluation", help="results folder name (experiments/results/<name>)")
+    e.add_argument("--out", default=None, help="results folder (default experiments/results/<name>)")
+    e.add_argument("--max-steps", type=int, default=None, help="stop every run after N steps (smoke tests)")
+    e.add_argument("--max-tasks-per-child", type=int, default=1000, help="recycle a worker after N runs (0: never)")
+    e.add_argument("--no-retry-failed", action="store_true", help="do not retry runs an earlier sweep recorded "
+                                                                   "as failed")
+    e.add_argument("--no-cases", action="store_true", help="skip the collision companion windows (Fig. 12)")
+    e.add_argument("--plugin", action="append", default=[], metavar="MODULE",
+                   help="import this module here and in every worker (e.g. one registering a controller)")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e.add_argument("--data", default=None, metavar="PATH", help="events: a catalogue folder or data file "
+                                                                "(default: the shipped catalogue)")
+    e.add_argument("--config", default=None, metavar="YAML", help="extra YAML config merged over the defaults")
+    e.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one config key for every controller (repeatable)")
+    e.set_defaults(func=cmd_evaluate)
+    return e
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    """``akhcfs evaluate``: validate everything, run the sweep, print the summary; 1 if runs failed."""
+    name = args.name
+    if not name or any(c in name for c in "/\\") or name.startswith("."):
+        raise SweepError(f"--name {name!r}: must be a plain folder name")
+    if args.workers < 1:
+        raise SweepError(f"--workers must be >= 1, got {args.workers}")
+    controllers = [c.strip().lower() for c in args.controllers.split(",") if c.strip()]
+    if not controllers:
+        raise SweepError("--controllers: no controller given")
+    import_plugins(args.plugin)
+    unknown = [c for c in controllers if c not in available()]
+    if unknown:
+        raise ConfigError(f"unknown controller {unknown[0]!r}; available: {', '.join(available())}")
+    scenarios = expand_scenarios(args.scenarios, n_followers=args.followers)
+    seeds = parse_seeds(args.seeds)
+    cfgs = {c: build_config(c, args.config, args.overrides) for c in controllers}
+    events: list[Any] = []
+    data_info: dict[str, Any] = {}
+    if not args.stress_only:
+        cat = load_data(args.data)
+        split = args.split if (cat.split_of or args.split == "all") else "all"
+        events = select_events(cat, split, args.events, args.event_id)
+        data_info = {"data": args.data or DEFAULT_DATA,
+                     "data_version": cat.data_version, "split": split, "n_events_selected": len(events)}
+    if args.stress or args.stress_only:
+        events += stress_events(cfgs[controllers[0]].sim.dt)
+        data_info["stress"] = True
+    out = Path(args.out) if args.out else RESULTS_DIR / name
+    df = run_sweep(controllers, scenarios, events, seeds, out, workers=args.workers, backend=args.backend,
+                   cfg_for=cfgs.__getitem__, progress=not args.no_progress, plugins=args.plugin,
+                   max_steps=args.max_steps, retry_failed=not args.no_retry_failed,
+                   max_tasks_per_child=args.max_tasks_per_child or None, companions=not args.no_cases,
+                   data_info=data_info)
+    s = df.attrs["summary"]
+    print(f"\nevaluate: {s['n_ok']} of {s['n_tasks']} runs finished ({s['n_resumed']} resumed), "
+          f"{s['n_collision_runs']} with a collision, {s['n_failed']} failed; {s['wall_s']:.1f} s; results in "
+          f"{out}/results.csv; report: akhcfs report --name {name}" + ("" if not args.out else f" --results {out}"))
+    if s["n_failed"]:
+        print(f"evaluate: {s['n_failed']} runs failed (reasons in {out}/failed.csv); rerun the same command to "
+              "retry them", file=sys.stderr)
+        return 1
+    return 0
+
+
+def add_report_parser(sub: Any) -> argparse.ArgumentParser:
+    """Add the ``report`` subcommand to an argparse subparsers object (``akhcfs report``)."""
+    r: argparse.ArgumentParser = sub.add_parser(
+        "report", help="the paper's tables and figures from an evaluation sweep (report.md + PNGs)",
+        description="Build report.md and figures/*.png from an `akhcfs evaluate` results folder.")
+    r.add_argument("--name", default="evaluation", help="sweep name (experiments/results/<name>)")
+    r.add_argument("--results", default=None, metavar="DIR", help="sweep folder (default experiments/results/<name>)")
+    r.add_argument("--out", default=None, metavar="DIR", help="where to write (default: the sweep folder)")
+    r.set_defaults(func=cmd_report)
+    return r
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """``akhcfs report``: build the report and print where it is."""
+    sdir = Path(args.results) if args.results else RESULTS_DIR / _plain_name(args.name)
+    rep = build_report(sdir, args.out)
+    print(f"report: {rep['path']} ({len(rep['figures'])} figures in {Path(rep['path']).parent / 'figures'})")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -281,9 +405,6 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--followers", type=int, default=4, help="3 or 4")
     s.set_defaults(func=cmd_scenarios)
 
-    from akhcfs_sumo.report import add_report_parser
-    from akhcfs_sumo.sweep import add_evaluate_parser
-
     add_evaluate_parser(sub)
     add_report_parser(sub)
 
@@ -305,8 +426,6 @@ def main(argv: list[str] | None = None) -> int:
     finished runs; the same command (``--resume`` for training) continues. An OS error while writing (disk full,
     read-only folder) is one line and exit status 1; files already written are complete (atomic writes).
     """
-    import signal
-
     parser = build_parser()
     args = parser.parse_args(argv)
     previous = None

@@ -18,8 +18,6 @@ import hashlib
 import io
 import json
 import math
-import os
-import tempfile
 import zipfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -30,6 +28,7 @@ import numpy as np
 import pandas as pd
 
 from akhcfs_sumo.errors import DataError
+from akhcfs_sumo.io import atomic_write_bytes
 
 DT_NGSIM = 0.1
 """NGSIM frame interval [s]."""
@@ -185,23 +184,6 @@ class Catalogue(Sequence[Event]):
         return h.hexdigest()[:16]
 
 
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temp file in the same folder, then rename)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
     """An ``.npz`` (deflate-compressed zip of ``.npy``) with fixed entry timestamps, so equal arrays give equal bytes.
 
@@ -245,15 +227,15 @@ def save_catalogue(cat: Catalogue, folder: str | Path) -> None:
     cat_a = np.concatenate([e.a for e in cat]) if len(cat) else np.zeros(0)
     npz = _npz_bytes({"x": cat_x.astype(np.float64), "v": cat_v.astype(np.float64),
                       "a": cat_a.astype(np.float64), "offsets": offsets})
-    _atomic_write_bytes(folder / LEADER_NPZ, npz)
-    _atomic_write_bytes(folder / EVENTS_CSV, df.to_csv(index=False).encode())
+    atomic_write_bytes(folder / LEADER_NPZ, npz)
+    atomic_write_bytes(folder / EVENTS_CSV, df.to_csv(index=False).encode())
     if cat.split_of:
         sp = pd.DataFrame({"event_id": cat.ids, "split": [cat.split_of.get(i, "") for i in cat.ids]})
-        _atomic_write_bytes(folder / SPLIT_CSV, sp.to_csv(index=False).encode())
+        atomic_write_bytes(folder / SPLIT_CSV, sp.to_csv(index=False).encode())
     manifest = dict(cat.manifest)
     manifest["n_events"] = len(cat)
     manifest["data_version"] = cat.data_version
-    _atomic_write_bytes(folder / MANIFEST_JSON, (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode())
+    atomic_write_bytes(folder / MANIFEST_JSON, (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode())
 
 
 def _one_line(text: object) -> str:

@@ -25,15 +25,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from akhcfs_sumo.sweep import PAPER_STEPS_PER_CONTROLLER
+import pandas as pd
 
-
-def _events(n: int) -> list[Any]:
-    """The first ``n`` test events of the shipped catalogue."""
-    from akhcfs_sumo.data.events import load_catalogue
-    from akhcfs_sumo.paths import DEFAULT_CATALOGUE
-
-    return list(load_catalogue(DEFAULT_CATALOGUE).subset("test"))[:n]
+from akhcfs_sumo.bench.cosim import shipped_test_events
+from akhcfs_sumo.controllers import available
+from akhcfs_sumo.provenance import machine
+from akhcfs_sumo.report.paper import PAPER_STEPS_PER_CONTROLLER
+from akhcfs_sumo.scenarios import mixed_scenarios
+from akhcfs_sumo.sweep import run_sweep
 
 
 def _load() -> list[float]:
@@ -47,10 +46,6 @@ def _load() -> list[float]:
 def _timed_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Sequence[Any], workers: int,
                  max_steps: int | None = None, max_tasks_per_child: int | None = 1000) -> dict[str, Any]:
     """One fresh sweep in a temporary folder: end-to-end seconds and its timings table."""
-    import pandas as pd
-
-    from akhcfs_sumo.sweep import run_sweep
-
     with tempfile.TemporaryDirectory(prefix="akhcfs-bench-") as tmp:
         t0 = time.perf_counter()
         df = run_sweep(list(controllers), list(scenarios), list(events), [0], Path(tmp), workers=workers,
@@ -68,11 +63,8 @@ def bench_throughput(controllers: Sequence[str] = ("cacc", "td3", "hcfs"), n_eve
     ``steps_per_s_per_core`` = simulated steps / sum of the runs' in-worker wall times (what one core does);
     ``runs_per_min`` = runs / end-to-end wall time (with pool start-up and record writing).
     """
-    from akhcfs_sumo.controllers import available
-    from akhcfs_sumo.scenarios import mixed_scenarios
-
     scs = list(scenarios or mixed_scenarios(4))
-    evs = _events(n_events)
+    evs = shipped_test_events(n_events)
     out: dict[str, Any] = {"events": len(evs), "scenarios": len(scs), "workers": 1, "load_before": _load()}
     for c in controllers:
         if c not in available():
@@ -98,10 +90,8 @@ def bench_parallel_efficiency(controller: str = "hcfs", n_events: int = 30,
     Also the utilisation (sum of in-worker run times over workers x wall) and the per-run slowdown with two
     workers (mean in-worker run time with 2 over that with 1: CPU contention, e.g. from other processes).
     """
-    from akhcfs_sumo.scenarios import mixed_scenarios
-
     scs = list(scenarios or mixed_scenarios(4))
-    evs = _events(n_events)
+    evs = shipped_test_events(n_events)
     res = {}
     load0 = _load()
     for w in (1, 2):
@@ -149,10 +139,8 @@ def bench_memory(n_runs: int = 1000, checkpoints: Sequence[int] = (100, 1000), w
     ``n_runs`` runs). At each checkpoint (runs finished, in completion order) the largest peak RSS (``ru_maxrss``)
     and the largest current RSS (``VmRSS``) any worker reported so far.
     """
-    from akhcfs_sumo.scenarios import mixed_scenarios
-
     scs = mixed_scenarios(4)
-    evs = _events(math.ceil(n_runs / len(scs)))
+    evs = shipped_test_events(math.ceil(n_runs / len(scs)))
     r = _timed_sweep([controller], scs, evs, workers=workers, max_steps=max_steps, max_tasks_per_child=None)
     tim = r["timings"].sort_values("finished_unix").reset_index(drop=True)
     out: dict[str, Any] = {"controller": controller, "runs": len(tim), "workers": workers, "max_steps": max_steps,
@@ -170,9 +158,6 @@ def bench_memory(n_runs: int = 1000, checkpoints: Sequence[int] = (100, 1000), w
 
 def run_all(quick: bool = False) -> dict[str, Any]:
     """Every sweep benchmark (``quick``: smaller task lists, for CI smoke) and the paper-scale projection."""
-    from akhcfs_sumo.controllers import available
-    from akhcfs_sumo.provenance import machine
-
     ctl = [c for c in ("cacc", "td3", "hcfs", "akhcfs") if c in available()]
     thr = bench_throughput(ctl, n_events=2 if quick else 10)
     eff = bench_parallel_efficiency("hcfs" if "hcfs" in ctl else ctl[0], n_events=4 if quick else 30)

@@ -1,0 +1,153 @@
+"""Co-simulation benchmarks: Python-controlled runs against SUMO's own floor, per controller, AK-HCFS latency.
+
+* :func:`bench_cosim_vs_floor`: sim-steps per second of CACC-controlled ``HAAA`` runs (Python decides every AV's
+  command every step, reads the whole platoon back, records the trace) against the same platoon with every
+  follower left to SUMO's own models (humans IDM, AVs SUMO's CACC; only the head's replay ``setSpeed`` per step),
+  on the same test events, interleaved, several repetitions; the ratio is the fraction of SUMO-only throughput the
+  Python-controlled run keeps (target >= 0.5). Both include SUMO (re)loading and platoon insertion.
+* :func:`bench_controllers`: sim-steps per second of every controller beside the floor, and the projected
+  paper-scale wall time.
+* :func:`bench_akhcfs_latency`: AK-HCFS decision latency on recorded platoon states.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from typing import Any, cast
+
+import numpy as np
+
+from akhcfs_sumo.config import Config
+from akhcfs_sumo.controllers import make_controller
+from akhcfs_sumo.controllers.akhcfs import AKHCFSController
+from akhcfs_sumo.data.events import Event, load_catalogue
+from akhcfs_sumo.paths import DEFAULT_CATALOGUE
+from akhcfs_sumo.report.paper import PAPER_STEPS_PER_CONTROLLER
+from akhcfs_sumo.scenarios import mixed_scenarios
+from akhcfs_sumo.sim.backend import make_backend
+from akhcfs_sumo.sim.cosim import SumoPlatoon
+from akhcfs_sumo.sim.run import head_start_position, run_event
+from akhcfs_sumo.vehicles.platoon import PlatoonState, initial_state
+
+
+def shipped_test_events(n: int) -> list[Event]:
+    """The first ``n`` test events of the shipped catalogue."""
+    return list(load_catalogue(DEFAULT_CATALOGUE).subset("test"))[:n]
+
+
+def _head_speeds(event: Event, dt: float) -> list[float]:
+    """The head's replayed next speeds ``(x_{k+1} - x_k) / dt`` of an event."""
+    x = np.asarray(event.x, dtype=float)
+    speeds: list[float] = ((x[1:] - x[:-1]) / dt).tolist()
+    return speeds
+
+
+def bench_cosim_vs_floor(n_events: int = 40, repeats: int = 5, scenario: str = "HAAA") -> dict[str, Any]:
+    """Steps/s of CACC-controlled runs vs the SUMO-only floor on the same events (median of ``repeats``)."""
+    cfg = Config()
+    events = shipped_test_events(n_events)
+    ctl = make_controller("cacc", cfg)
+    sumo = SumoPlatoon(cfg)
+    total_steps = sum(e.n_samples - 1 for e in events)
+    run_event(events[0], scenario, ctl, cfg, backend=sumo)  # warm-up: SUMO start
+    t_py, t_floor = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        steps = 0
+        for ev in events:
+            steps += run_event(ev, scenario, ctl, cfg, backend=sumo).steps
+        t_py.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        for ev in events:
+            st = initial_state(float(ev.v[0]), head_start_position(ev, len(scenario), cfg), scenario, cfg)
+            sumo.reset(st, scenario, sumo_models=True)
+            sumo.run_floor(_head_speeds(ev, cfg.sim.dt))
+        t_floor.append(time.perf_counter() - t0)
+    sumo.close()
+    py, fl = statistics.median(t_py), statistics.median(t_floor)
+    return {
+        "scenario": scenario, "events": len(events), "steps_per_repeat": total_steps, "repeats": repeats,
+        "python_cacc_steps_per_s": round(steps / py), "sumo_only_steps_per_s": round(total_steps / fl),
+        "ratio": round((steps / py) / (total_steps / fl), 3), "target_ratio": 0.5,
+        "python_cacc_s": round(py, 4), "sumo_only_s": round(fl, 4),
+        "note": "collision-free steps only for the Python run (a collision ends a run); ratio = fraction of "
+                "SUMO-only throughput kept",
+    }
+
+
+def bench_controllers(n_events: int = 6, controllers: tuple[str, ...] = ("cacc", "td3", "hcfs", "akhcfs"),
+                      scenarios: tuple[str, ...] | None = None) -> dict[str, Any]:
+    """Sim-steps/s of each controller in SUMO beside the SUMO-only floor, same events and scenarios, one core.
+
+    Scenarios default to all 15 four-follower ones (so the AV count per step is the paper's mix); the time per
+    step gives the projected wall time of the paper-scale evaluation (4,157,745 steps per controller).
+    """
+    cfg = Config()
+    scs = list(scenarios or mixed_scenarios(4))
+    events = shipped_test_events(n_events)
+    sumo = SumoPlatoon(cfg)
+    out: dict[str, Any] = {"events": len(events), "scenarios": len(scs)}
+    t0 = time.perf_counter()
+    steps = 0
+    for ev in events:
+        for sc in scs:
+            st = initial_state(float(ev.v[0]), head_start_position(ev, len(sc), cfg), sc, cfg)
+            sumo.reset(st, sc, sumo_models=True)
+            steps += sumo.run_floor(_head_speeds(ev, cfg.sim.dt))
+    floor = steps / (time.perf_counter() - t0)
+    out["sumo_only"] = {"steps_per_s": round(floor), "us_per_step": round(1e6 / floor, 2)}
+    for name in controllers:
+        ctl = make_controller(name, cfg)
+        run_event(events[0], scs[0], ctl, cfg, backend=sumo, max_steps=5)  # compile / warm up
+        t0 = time.perf_counter()
+        steps = 0
+        for ev in events:
+            for sc in scs:
+                steps += run_event(ev, sc, ctl, cfg, backend=sumo).steps
+        sps = steps / (time.perf_counter() - t0)
+        out[name] = {"steps_per_s": round(sps), "us_per_step": round(1e6 / sps, 2),
+                     "ratio_to_sumo_only": round(sps / floor, 3),
+                     "projected_paper_scale_core_h": round(PAPER_STEPS_PER_CONTROLLER / sps / 3600, 3)}
+    sumo.close()
+    core_h = sum(out[c]["projected_paper_scale_core_h"] for c in ("td3", "hcfs", "akhcfs") if c in out)
+    out["projected_td3_hcfs_akhcfs"] = {"core_hours": round(core_h, 3), "wall_h_2_cores_ideal": round(core_h / 2, 3),
+                                        "target_wall_h": 1.0}
+    return out
+
+
+def bench_akhcfs_latency(n_events: int = 4, scenario: str = "HAAA") -> dict[str, Any]:
+    """AK-HCFS decision latency (full 1000-iteration search) on states of real runs, one core: p50 / p99.
+
+    Decisions are timed one by one on recorded platoon states of ``scenario`` runs: all decisions, those that
+    ran the MCTS (N > 0), and the worst-case setting ``mcts_depth: M`` (every search 10 levels deep).
+    """
+    cfg = Config()
+    events = shipped_test_events(n_events)
+    out: dict[str, Any] = {"scenario": scenario, "events": len(events), "iterations": 1000}
+    for depth in ("N", "M"):
+        ak = cast(AKHCFSController, make_controller("akhcfs", cfg, mcts_depth=depth))
+        lat, ns = [], []
+        for ev in events:
+            res = run_event(ev, scenario, ak, cfg, backend=make_backend("model", cfg))
+            tr = res.trace
+            for k in range(res.steps):
+                s = PlatoonState(k, list(tr.x[k]), list(tr.v[k]), list(tr.a[k]), tr.is_av, tr.length, tr.dt)
+                for i in (j for j, f in enumerate(tr.is_av) if f):
+                    t0 = time.perf_counter()
+                    o = ak.decide(s, i)
+                    lat.append(time.perf_counter() - t0)
+                    ns.append(o[1])
+        la, na = np.array(lat) * 1e3, np.array(ns)
+        m = na > 0
+        key = "default_depth_N" if depth == "N" else "worst_case_depth_M"
+        out[key] = {
+            "decisions": len(la), "mcts_share": round(float(m.mean()), 3),
+            "p50_ms": round(float(np.percentile(la, 50)), 4), "p99_ms": round(float(np.percentile(la, 99)), 4),
+            "max_ms": round(float(la.max()), 4),
+            "mcts_p50_ms": round(float(np.percentile(la[m], 50)), 4) if m.any() else None,
+            "mcts_p99_ms": round(float(np.percentile(la[m], 99)), 4) if m.any() else None,
+            "N_histogram": np.bincount(na.astype(int), minlength=11).tolist(),
+        }
+    out["target_p99_ms"] = 2.0
+    return out

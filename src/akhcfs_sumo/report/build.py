@@ -1,0 +1,125 @@
+"""``build_report``: a sweep folder in, ``report.md`` and ``figures/*.png`` out.
+
+Reads the sweep's tables (:func:`~akhcfs_sumo.sweep.results.load_tables`), computes the paper's tables
+(:mod:`~akhcfs_sumo.report.tables`), draws the figures (:mod:`~akhcfs_sumo.report.figures`) and writes the text
+(:mod:`~akhcfs_sumo.report.render`).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from akhcfs_sumo.errors import UserError
+from akhcfs_sumo.io import atomic_write_text
+from akhcfs_sumo.report.figures import (
+    figure_box,
+    figure_by_leader_speed,
+    figure_case1,
+    figure_case2,
+    figure_hist,
+    figure_string_stability,
+)
+from akhcfs_sumo.report.render import ReportData, render
+from akhcfs_sumo.report.tables import (
+    choose_case1,
+    collision_tables,
+    energy_tables,
+    jerk_counts,
+    split_sets,
+    stats_tables,
+    stress_tables,
+    string_stability_tables,
+)
+from akhcfs_sumo.sweep.results import load_tables
+
+
+def _figures_3_11(res: pd.DataFrame, ctl: list[str], figs: Path) -> tuple[dict[str, Path], dict[str, Any]]:
+    """Draw Figs. 3-11 (AVs of the recorded events) into ``figs``: their paths, and the numbers they show."""
+    fig: dict[str, Path] = {}
+    drawn: dict[str, Any] = {}
+    ttc_edges = [round(0.3 * i, 1) for i in range(10)]
+    fig["fig3"] = figs / "fig3_ttc_hist.png"
+    drawn["ttc_hist"] = figure_hist(res, ctl, "mean_ttc", ttc_edges, fig["fig3"], "mean TTC within 0-2.7 s [s]")
+    fig["fig4"] = figs / "fig4_ttc_box.png"
+    figure_box(res, ctl, "mean_ttc", fig["fig4"], "mean TTC within 0-2.7 s [s]")
+    fig["fig5"] = figs / "fig5_ttc_count_by_leader_speed.png"
+    drawn["ttc_by_leader_speed"] = figure_by_leader_speed(res, ctl, "mean_ttc", fig["fig5"],
+                                                          "AVs with mean TTC in 0-2.7 s", "count")
+    jerk_edges = [round(0.2 * i, 1) for i in range(11)]
+    fig["fig6"] = figs / "fig6_jerk_hist.png"
+    drawn["jerk_hist"] = figure_hist(res, ctl, "mean_abs_jerk", jerk_edges, fig["fig6"], "mean |jerk| [m/s^3]",
+                                     overflow=True)
+    fig["fig7"] = figs / "fig7_jerk_box.png"
+    figure_box(res, ctl, "mean_abs_jerk", fig["fig7"], "mean |jerk| [m/s^3]")
+    fig["fig8"] = figs / "fig8_jerk_by_leader_speed.png"
+    drawn["jerk_by_leader_speed"] = figure_by_leader_speed(res, ctl, "mean_abs_jerk", fig["fig8"],
+                                                           "mean of the mean |jerk| [m/s^3]", "mean")
+    vmax = float(res["mean_speed"].max()) if len(res) else 1.0
+    speed_edges = list(range(0, math.floor(vmax if math.isfinite(vmax) else 1.0) + 2))
+    fig["fig9"] = figs / "fig9_speed_hist.png"
+    drawn["speed_hist"] = figure_hist(res, ctl, "mean_speed", speed_edges, fig["fig9"], "mean speed [m/s]")
+    fig["fig10"] = figs / "fig10_speed_box.png"
+    figure_box(res, ctl, "mean_speed", fig["fig10"], "mean speed [m/s]")
+    fig["fig11"] = figs / "fig11_speed_by_leader_speed.png"
+    drawn["speed_by_leader_speed"] = figure_by_leader_speed(res, ctl, "mean_speed", fig["fig11"],
+                                                            "mean of the mean speed [m/s]", "mean")
+    return fig, drawn
+
+
+def build_report(sweep_dir: str | Path, out_dir: str | Path | None = None) -> dict[str, Any]:
+    """Write ``report.md`` and ``figures/*.png`` for a sweep folder; return the computed tables and paths.
+
+    Args:
+        sweep_dir: a folder written by :func:`akhcfs_sumo.sweep.run_sweep`.
+        out_dir: where to write (default: ``sweep_dir``).
+
+    Returns:
+        ``{"path": report.md, "figures": {name: path}, "collisions": ..., "stats": ..., ...}``.
+    """
+    sdir = Path(sweep_dir)
+    data = load_tables(sdir)
+    out = Path(out_dir) if out_dir else sdir
+    figs = out / "figures"
+    try:
+        figs.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"report folder {out} is not writable ({exc.strerror or exc})") from None
+    man = data["manifest"]
+    ctl = list(man["controllers"])
+    scs = list(man["scenarios"])
+    sets = split_sets(data["results"], data["runs"])
+    res, runs = sets["res"], sets["runs"]
+
+    fig, drawn = _figures_3_11(res, ctl, figs)
+    case1 = choose_case1(runs, data["cases"], ctl)
+    case1_detail = None
+    if case1["status"] == "ok" or case1["status"] == "no_companion":
+        fig["fig12"] = figs / "fig12_collision_case.png"
+        case1_detail = figure_case1(sdir, case1, fig["fig12"])
+        if case1_detail is None:
+            fig.pop("fig12")
+    case2 = man.get("case2")
+    n13 = 0
+    if case2:
+        fig["fig13"] = figs / "fig13_case2_last_follower.png"
+        n13 = figure_case2(sdir, runs, case2["event_id"], ctl, scs, fig["fig13"])
+    fig["string_stability"] = figs / "string_stability_by_position.png"
+    figure_string_stability(res, ctl, fig["string_stability"])
+
+    rd = ReportData(
+        manifest=man, tables=data, controllers=ctl, scenarios=scs,
+        n_events=int(runs["event_id"].nunique()) if len(runs) else 0, collisions=collision_tables(runs, ctl, scs),
+        stats=stats_tables(res, ctl), jerk=jerk_counts(res, ctl), ttc_hist=drawn["ttc_hist"], case1=case1,
+        case1_detail=case1_detail, case2=case2, n_fig13=n13,
+        string_stability=string_stability_tables(res, runs, ctl, scs), energy=energy_tables(res, ctl, scs),
+        stress=stress_tables(sets["res_stress"], sets["runs_stress"], ctl), figures=fig, out=out)
+    md = render(rd)
+    path = out / "report.md"
+    atomic_write_text(path, md)
+    return {"path": path, "figures": fig, "collisions": rd.collisions, "stats": rd.stats, "jerk": rd.jerk,
+            **drawn, "case1": case1, "case1_detail": case1_detail, "case2": case2,
+            "string_stability": rd.string_stability, "energy": rd.energy, "stress": rd.stress, "markdown": md}

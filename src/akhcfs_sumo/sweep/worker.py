@@ -1,0 +1,221 @@
+"""The worker side of the sweep: one task in, its record out.
+
+:func:`execute_task` is what the pools map over (it never raises: a failing run becomes a ``failed`` record);
+:func:`run_in_process` runs a task in the calling process and lets its errors through (``akhcfs experiment``).
+Both seed the global generators per task (so a run never depends on what ran before it in the same process), build
+a fresh controller, run the event on the process's one SUMO simulation (emissions on) and compute the record with
+:func:`~akhcfs_sumo.sweep.records.run_record`. :func:`init_worker` is the pool initializer.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import math
+import os
+import random
+import resource
+import signal
+import threading
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from akhcfs_sumo.config import Config, config_hash
+from akhcfs_sumo.controllers import make_controller
+from akhcfs_sumo.provenance import code_version
+from akhcfs_sumo.sim.backend import Backend, make_backend
+from akhcfs_sumo.sim.cosim import road_length
+from akhcfs_sumo.sim.run import run_event
+from akhcfs_sumo.sweep.records import base_record, one_line, run_record, trace_window
+from akhcfs_sumo.sweep.tasks import Task, import_plugins
+
+
+@dataclass(frozen=True)
+class WorkerSettings:
+    """What every worker process is set up with (passed to the pool initializer and carried by the sweep)."""
+
+    inflight_dir: str | None = None
+    """folder where each worker notes the key it is running (``<pid>`` files), to attribute a worker's death"""
+    plugins: tuple[str, ...] = ()
+    """modules to import in every worker (e.g. ones that register extra controllers)"""
+    watch_parent: bool = False
+    """exit when the parent process dies (process backend: orphaned pool workers would otherwise linger)"""
+    torch_threads: int = 1
+    """``torch.set_num_threads`` in every worker"""
+    ignore_sigint: bool = True
+    """ignore Ctrl-C in the worker (the parent handles it and terminates the pool)"""
+
+
+_WORKER: dict[str, Any] = {"init": False, "tasks": 0, "backends": {}, "code_version": None}
+"""This process's worker state: set up or not, tasks run, the SUMO backend per config hash, the code version."""
+
+
+def _watch_parent(ppid: int) -> None:
+    """Exit this process (status 3) as soon as its parent is gone."""
+    while True:
+        time.sleep(1.0)
+        if os.getppid() != ppid:
+            os._exit(3)
+
+
+def init_worker(settings: WorkerSettings) -> None:
+    """Pool initializer: ignore Ctrl-C (the parent handles it), one torch thread, plugins, parent watchdog."""
+    if _WORKER["init"]:
+        return
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(var, str(settings.torch_threads))
+    if settings.ignore_sigint:
+        with contextlib.suppress(ValueError):  # not the main thread (some Ray actors): nothing to do
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+    torch.set_num_threads(settings.torch_threads)
+    import_plugins(settings.plugins)
+    if settings.watch_parent:
+        threading.Thread(target=_watch_parent, args=(os.getppid(),), name="akhcfs-parent-watchdog",
+                         daemon=True).start()
+    _WORKER["settings"] = settings
+    _WORKER["init"] = True
+
+
+def _note_inflight(settings: WorkerSettings | None, key: str) -> None:
+    """Note the key this worker is about to run (best effort; only where the folder exists)."""
+    if settings is None or not settings.inflight_dir:
+        return
+    d = Path(settings.inflight_dir)
+    if not d.is_dir():
+        return
+    p = d / str(os.getpid())
+    tmp = d / f".{os.getpid()}.tmp"
+    try:
+        tmp.write_text(key)
+        os.replace(tmp, p)
+    except OSError:
+        pass
+
+
+def _rss_mb() -> tuple[float, float]:
+    """(current RSS, peak RSS) of this process [MiB]."""
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    cur = math.nan
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    cur = int(line.split()[1]) / 1024.0
+                    break
+    except OSError:
+        pass
+    return cur, peak
+
+
+def task_rng_seed(task: Task) -> int:
+    """A 32-bit seed of the run (controller, scenario, event, seed): global RNGs are seeded with it per task."""
+    raw = f"{task.controller}|{task.scenario}|{task.event.event_id}|{task.seed}".encode()
+    return int.from_bytes(hashlib.sha256(raw).digest()[:4], "little")
+
+
+def seed_globals(seed: int) -> None:
+    """Seed Python's, numpy's and torch's global generators, so a run never depends on what ran before it."""
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def _backend_for(cfg: Config) -> Backend:
+    """This process's SUMO backend for ``cfg`` (emissions on): one libsumo simulation per process, reloaded per run."""
+    h = config_hash(cfg)
+    cache = _WORKER["backends"]
+    if h not in cache:
+        cache.clear()  # the simulation is reloaded with the new configuration at the next reset
+        cache[h] = make_backend("sumo", cfg, emissions=True)
+    backend: Backend = cache[h]
+    return backend
+
+
+def close_backends() -> None:
+    """Close this process's SUMO simulation (the next task starts it again)."""
+    cache = _WORKER["backends"]
+    for b in cache.values():
+        b.close()
+    cache.clear()
+
+
+def _compute(task: Task) -> tuple[dict[str, Any], float]:
+    """The run itself and everything computed from its trace: (the record, the run's wall time [s])."""
+    cfg, ev = task.cfg, task.event
+    seed_globals(task_rng_seed(task))
+    controller = make_controller(task.controller, cfg, **dict(task.controller_options))
+    backend = _backend_for(cfg)
+    max_steps = task.max_steps
+    if task.mode == "window" and task.window is not None:
+        max_steps = int(task.window["end"]) if max_steps is None else min(max_steps, int(task.window["end"]))
+    res = run_event(ev, task.scenario, controller, cfg, seed=task.seed, backend=backend, road=road_length(),
+                    max_steps=max_steps)
+    tr = res.trace
+    for name in ("x", "v", "a"):
+        arr = getattr(tr, name)
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            k, i = (int(j) for j in np.argwhere(bad)[0])
+            raise FloatingPointError(f"non-finite {name} of vehicle {i} at step {k}")
+    rec = base_record(task)
+    if task.mode == "window":
+        w = task.window or {}
+        rec["window"] = trace_window(tr, int(w["start"]), int(w["end"]), list(w["vehicles"]), task.scenario)
+        rec["window"]["of"] = w.get("of", "")
+        rec["run"] = {"steps": res.steps, "collision": res.collision, "collision_step": res.collision_step}
+        return rec, res.wall_s
+    rec.update(run_record(res, ev, cfg, stress=task.stress, keep_trace=task.keep_trace))
+    if res.extras.get("decisions"):  # AK-HCFS decision trace (controller option trace_decisions)
+        rec["decisions"] = list(res.extras["decisions"])
+    return rec, res.wall_s
+
+
+def _run(task: Task, catch: bool) -> dict[str, Any]:
+    """The task's record with its ``info`` (wall times, worker, memory, code version)."""
+    _WORKER["tasks"] += 1
+    t0 = time.perf_counter()
+    run_wall: float | None = None
+    try:
+        rec, run_wall = _compute(task)
+        rec["status"] = "ok"
+    except Exception as exc:  # a failing run is recorded, the sweep goes on
+        if not catch:
+            raise
+        tb = traceback.format_exc(limit=8).strip().splitlines()
+        rec = base_record(task)
+        rec.update({"status": "failed", "reason": one_line(f"{type(exc).__name__}: {exc}"), "traceback": tb[-12:]})
+    rss, peak = _rss_mb()
+    if _WORKER["code_version"] is None:
+        _WORKER["code_version"] = code_version()
+    rec["info"] = {"wall_s": round(time.perf_counter() - t0, 6), "worker_pid": os.getpid(),
+                   "host": os.uname().nodename, "rss_mb": round(rss, 2), "maxrss_mb": round(peak, 2),
+                   "worker_tasks": _WORKER["tasks"], "code_version": _WORKER["code_version"],
+                   "finished_unix": round(time.time(), 3)}
+    if run_wall is not None:
+        rec["info"]["run_wall_s"] = run_wall  # the run alone (``run_event``), without controller set-up
+    return rec
+
+
+def execute_task(task: Task) -> dict[str, Any]:
+    """Run one task in this process and return its record (``status`` ``ok`` or ``failed``); never raises.
+
+    This is the function the pools map over. Called outside a pool it sets this process up as a worker first
+    (leaving Ctrl-C alone).
+    """
+    settings = _WORKER.get("settings")
+    if not _WORKER["init"]:  # called in-process (not as a pool worker): leave Ctrl-C alone
+        init_worker(settings or WorkerSettings(ignore_sigint=False))
+        settings = _WORKER.get("settings")
+    _note_inflight(settings, task.key)
+    return _run(task, catch=True)
+
+
+def run_in_process(task: Task) -> dict[str, Any]:
+    """Run one task in the calling process, unchanged (no worker set-up); a failing run raises its error."""
+    return _run(task, catch=False)
