@@ -14,13 +14,12 @@ from __future__ import annotations
 
 import statistics
 import time
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers import make_controller
-from akhcfs_sumo.controllers.akhcfs import AKHCFSController
 from akhcfs_sumo.data.events import Event, load_catalogue
 from akhcfs_sumo.paths import DEFAULT_CATALOGUE
 from akhcfs_sumo.report.paper import PAPER_STEPS_PER_CONTROLLER
@@ -126,7 +125,7 @@ def bench_akhcfs_latency(n_events: int = 4, scenario: str = "HAAA") -> dict[str,
     events = shipped_test_events(n_events)
     out: dict[str, Any] = {"scenario": scenario, "events": len(events), "iterations": 1000}
     for depth in ("N", "M"):
-        ak = cast(AKHCFSController, make_controller("akhcfs", cfg, mcts_depth=depth))
+        ak: Any = make_controller("akhcfs", cfg, mcts_depth=depth)  # an AK-HCFS controller: decide() -> [a, N, ...]
         lat, ns = [], []
         for ev in events:
             res = run_event(ev, scenario, ak, cfg, backend=make_backend("model", cfg))
