@@ -18,6 +18,7 @@ from akhcfs_sumo.scenarios import mixed_scenarios
 from akhcfs_sumo.sim.backend import make_backend
 from akhcfs_sumo.sim.model import ModelBackend
 from akhcfs_sumo.sim.run import head_start_position, run_event
+from akhcfs_sumo.stress import stress_events
 from conftest import make_event
 
 TOL = 1e-9
@@ -67,6 +68,55 @@ def test_sumo_and_model_agree_under_the_learned_and_hybrid_controllers(controlle
     dx, dv, res = compare(stop_and_go_event(), scenario, cfg, controller)
     assert res.steps > 400 and not res.collision
     assert dx <= TOL and dv <= TOL, (dx, dv)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["cacc", "td3", "hcfs", "akhcfs"])
+def test_sumo_and_model_agree_through_stops_and_standstill(controller, cfg):
+    """Every stress event (hard stops held at standstill, speed drops, stop-and-go waves) x the 15 four-follower
+    scenarios: the model equals SUMO within 1e-9 at every step, including SUMO's IDM standstill snap (next
+    speeds below 1e-5 m/s become 0) and a collision at the same step where one happens."""
+    worst, n_stops = 0.0, 0
+    for ev in stress_events():
+        for sc in mixed_scenarios(4):
+            dx, dv, res = compare(ev, sc, cfg, controller)
+            worst = max(worst, dx, dv)
+            assert dx <= TOL and dv <= TOL, (ev.event_id, sc, dx, dv)
+            v = res.trace.v[:, 1:]
+            n_stops += int(((v[:-1] > 0) & (v[1:] == 0)).any())
+    assert n_stops > 50  # the followers do come to a standstill
+    print(f"{controller}: worst |dx|,|dv| over {len(stress_events())} stress events x 15 scenarios: {worst:.3e}")
+
+
+def test_idm_standstill_snap_and_gap_floor(cfg):
+    """SUMO's IDM: a next speed below 1e-5 m/s is 0; the interaction term divides by max(gap, 1e-3 m)."""
+    from akhcfs_sumo.vehicles.idm import MIN_GAP_DIVISOR, STANDSTILL_SPEED, idm_next_speed, idm_params
+
+    p = idm_params(cfg)
+    assert STANDSTILL_SPEED == 1e-5 and MIN_GAP_DIVISOR == 1e-3
+    # a follower creeping at d_0 behind a stopped leader: its speed decays geometrically (it never reaches 0
+    # without the snap), and the first step below 1e-5 m/s ends at exactly 0
+    v, speeds = 0.05, []
+    for _ in range(50):
+        v = idm_next_speed(v, 0.0, p.min_gap, p)
+        speeds.append(v)
+    assert speeds[-1] == 0.0 and all(s == 0.0 or s >= STANDSTILL_SPEED for s in speeds)
+    assert 0.0 < speeds[speeds.index(0.0) - 1] < 1e-4
+    assert idm_next_speed(3.0, 0.0, 0.0, p) == idm_next_speed(3.0, 0.0, 1e-4, p)  # both floored at 1e-3 m
+
+
+def test_step_length_sumo_would_substep_is_refused(cfg):
+    """At dt >= 0.375 s SUMO's IDM integrates in two or more internal steps, which the model does not."""
+    from akhcfs_sumo.config import build_config
+    from akhcfs_sumo.errors import ConfigError
+    from akhcfs_sumo.vehicles.idm import idm_params, idm_substeps
+
+    assert idm_substeps(0.1) == 1 and idm_substeps(0.3) == 1 and idm_substeps(0.375) == 2
+    slow = build_config("cacc", None, ["sim.dt=0.4"])
+    with pytest.raises(ConfigError, match=r"sim\.dt.*2 internal steps"):
+        idm_params(slow)
+    with pytest.raises(ConfigError, match=r"sim\.dt"):
+        make_backend("sumo", slow)
 
 
 def test_backend_factory(cfg):

@@ -20,6 +20,7 @@ from typing import Any
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.errors import ConfigError, SumoError
 from akhcfs_sumo.paths import SUMO_NET_DIR
+from akhcfs_sumo.vehicles.idm import idm_params
 from akhcfs_sumo.vehicles.platoon import PlatoonState
 
 ROUTE_ID = "platoon_route"
@@ -125,6 +126,7 @@ class SumoPlatoon:
         self.ids: list[str] = []
         self._av_ids: list[tuple[int, str]] = []
         self.ls = _libsumo()
+        idm_params(cfg)  # refuses a step length SUMO's IDM would integrate in sub-steps
         if cfg.idm.delta != 4.0:
             raise ConfigError("config key 'idm.delta': SUMO's IDM exponent is set in sumo_net/vtypes.add.xml "
                               "(delta=4); change it there and in the config together")

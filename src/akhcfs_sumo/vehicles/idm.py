@@ -16,12 +16,25 @@ import math
 from typing import NamedTuple
 
 from akhcfs_sumo.config import Config
+from akhcfs_sumo.errors import ConfigError
 from akhcfs_sumo.jit import formula
 
 FREE_GAP = 1e6
 """gap used for the free-road branch [m] (SUMO: maximum next speed without a leader)"""
-MIN_GAP_DIVISOR = 1e-6
-"""floor of the gap in the interaction term of Eq. (23), so a zero gap stays finite [m]"""
+MIN_GAP_DIVISOR = 1e-3
+"""floor of the gap in the interaction term of Eq. (23) [m]: SUMO's ``NUMERICAL_EPS`` (MSCFModel_IDM::_v)"""
+STANDSTILL_SPEED = 1e-5
+"""SUMO sets an IDM next speed below this to 0 [m/s] (measured on SUMO 1.28: the largest speed snapped at the first
+divergence from an unsnapped model was 9.9e-6 m/s, the smallest one kept 1.0038e-5 m/s; scripted vehicles at speed
+mode 0, the head and the AVs, are never snapped)"""
+IDM_STEPPING = 0.25
+"""SUMO's IDM integrates in ``max(1, int(dt / stepping + 0.5))`` internal steps of the vType's ``stepping``
+(default 0.25 s); the formulas here are the one-step case"""
+
+
+def idm_substeps(dt: float) -> int:
+    """How many internal steps SUMO's IDM takes per simulation step of ``dt`` seconds."""
+    return max(1, int(dt / IDM_STEPPING + 0.5))
 
 
 class IDMParams(NamedTuple):
@@ -46,7 +59,11 @@ class IDMParams(NamedTuple):
 
 
 def idm_params(cfg: Config) -> IDMParams:
-    """The IDM record of a configuration."""
+    """The IDM record of a configuration; ConfigError for a step length SUMO would integrate in sub-steps."""
+    if idm_substeps(cfg.sim.dt) != 1:
+        raise ConfigError(f"config key 'sim.dt': {cfg.sim.dt} s makes SUMO's IDM take {idm_substeps(cfg.sim.dt)} "
+                          f"internal steps (stepping {IDM_STEPPING} s); the platoon model reproduces one, so use "
+                          f"dt < {1.5 * IDM_STEPPING} s")
     i = cfg.idm
     return IDMParams(i.accel, i.decel, i.emergency_decel, i.min_gap, i.tau, i.v_desired, i.delta, cfg.sim.dt)
 
@@ -57,8 +74,8 @@ def idm_candidate_speed(v: float, v_lead: float, gap: float, p: IDMParams, respe
     two_sqrt_ab = 2.0 * math.sqrt(p.accel * p.decel)
     s0 = p.min_gap if respect_min_gap else 0.0
     d_star = s0 + max(0.0, v * p.tau + v * (v - v_lead) / two_sqrt_ab)  # Eq. (24)
-    r = d_star / max(gap, MIN_GAP_DIVISOR)  # squared as r * r: Python's r ** 2 is libm pow, numba's is r * r
-    acc = p.accel * (1.0 - (v / p.v_desired) ** p.delta - r * r)  # Eq. (23)
+    g = max(gap, MIN_GAP_DIVISOR)
+    acc = p.accel * (1.0 - (v / p.v_desired) ** p.delta - (d_star * d_star) / (g * g))  # Eq. (23), as SUMO writes it
     return max(0.0, v + acc * p.dt)
 
 
@@ -85,4 +102,5 @@ def idm_next_speed(v: float, v_lead: float, gap: float, p: IDMParams) -> float:
     # and below decel only where the follow speed demands it.
     v_min = min(max(v - dt * max(p.decel, min(p.emergency_decel, 1.5)), 0.0), max(v_pos, v - dt * p.emergency_decel))
     v_max = min(p.v_desired, v + dt * p.accel, v_pos)
-    return max(v_min, v_max)
+    v_next = max(v_min, v_max)
+    return 0.0 if v_next < STANDSTILL_SPEED else v_next  # SUMO's standstill snap
