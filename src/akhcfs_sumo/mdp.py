@@ -26,7 +26,7 @@ import numpy as np
 
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.jit import compiled, formula
-from akhcfs_sumo.vehicles.platoon import PlatoonState
+from akhcfs_sumo.vehicles.platoon import PlatoonState, bumper_gap
 
 STATE_NAMES = ("x_error", "v_error", "v_ego", "x_error_0", "v_error_0")
 """Names of the five state components of Eq. (6), in order."""
@@ -68,7 +68,8 @@ def reward_params(cfg: Config) -> RewardParams:
 def state_vector(x_front: float, v_front: float, x_head: float, v_head: float, x_ego: float, v_ego: float,
                  length: float) -> tuple[float, float, float, float, float]:
     """Eq. (6): (x_error, v_error, v_ego, x_error_0, v_error_0) from the ego, its predecessor and the head."""
-    return (x_front - length - x_ego, v_front - v_ego, v_ego, x_head - length - x_ego, v_head - v_ego)  # Eq. (6)
+    return (bumper_gap(x_front, x_ego, length), v_front - v_ego, v_ego, bumper_gap(x_head, x_ego, length),
+            v_head - v_ego)  # Eq. (6)
 
 
 def observation(state: PlatoonState, ego: int) -> tuple[float, float, float, float, float]:
@@ -81,6 +82,12 @@ def normalised_observation(state: PlatoonState, ego: int) -> tuple[float, float,
     """Eq. (6) divided component-wise by :data:`OBS_SCALE` (what the TD3 networks see)."""
     o = observation(state, ego)
     return (o[0] / OBS_SCALE[0], o[1] / OBS_SCALE[1], o[2] / OBS_SCALE[2], o[3] / OBS_SCALE[3], o[4] / OBS_SCALE[4])
+
+
+@formula
+def jerk(a_next: Any, a_prev: Any, dt: float) -> Any:
+    """Eq. (10): ``(a_perform_k - a_perform_{k-1}) / dT`` [m/s^3] (floats or arrays)."""
+    return (a_next - a_prev) / dt  # Eq. (10)
 
 
 @formula
@@ -123,8 +130,7 @@ def reward(x_error: float, v_error: float, v_ego: float, v_error_0: float, jerk:
 def step_reward(state_next: PlatoonState, ego: int, a_prev: float, p: RewardParams) -> float:
     """Reward of ego's transition into ``state_next``, given its performed acceleration one step earlier."""
     xe, ve, vego, _, ve0 = observation(state_next, ego)
-    jerk = (state_next.a[ego] - a_prev) / state_next.dt  # Eq. (10)
-    return reward(xe, ve, vego, ve0, jerk, p)
+    return reward(xe, ve, vego, ve0, jerk(state_next.a[ego], a_prev, state_next.dt), p)
 
 
 @formula

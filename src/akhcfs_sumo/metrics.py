@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from akhcfs_sumo.config import Config
-from akhcfs_sumo.mdp import reward_array, reward_params, ttc_array
+from akhcfs_sumo.mdp import jerk, reward_array, reward_params, ttc_array
 from akhcfs_sumo.sim.run import RunResult
 
 METRIC_COLUMNS = ["follower", "kind", "collision", "collision_step", "min_gap", "mean_ttc", "n_ttc_steps",
@@ -35,8 +35,8 @@ def follower_metrics(result: RunResult, cfg: Config) -> list[dict[str, Any]]:
     gaps = tr.gaps  # (T, n-1)
     dv = tr.v[:, :-1] - tr.v[:, 1:]  # v_front - v_ego
     dv0 = tr.v[:, :1] - tr.v[:, 1:]  # v_head - v_ego
-    jerk = np.diff(tr.a, axis=0) / tr.dt  # (T-1, n): Eq. (10), a[0] = 0 is a_perform_{-1}
-    terms = reward_array(gaps[1:], dv[1:], tr.v[1:, 1:], dv0[1:], jerk[:, 1:], reward_params(cfg))
+    jerk_ = jerk(tr.a[1:], tr.a[:-1], tr.dt)  # (T-1, n): Eq. (10), a[0] = 0 is a_perform_{-1}
+    terms = reward_array(gaps[1:], dv[1:], tr.v[1:, 1:], dv0[1:], jerk_[:, 1:], reward_params(cfg))
     t = ttc_array(gaps, dv)
     rows = []
     for j in range(n - 1):
@@ -55,8 +55,8 @@ def follower_metrics(result: RunResult, cfg: Config) -> list[dict[str, Any]]:
             "min_gap": float(gaps[:, j].min()),
             "mean_ttc": float(tj[in_range].mean()) if in_range.any() else float("nan"),
             "n_ttc_steps": int(in_range.sum()),
-            "mean_abs_jerk": float(np.abs(jerk[:, i]).mean()) if len(jerk) else 0.0,
-            "max_abs_jerk": float(np.abs(jerk[:, i]).max()) if len(jerk) else 0.0,
+            "mean_abs_jerk": float(np.abs(jerk_[:, i]).mean()) if len(jerk_) else 0.0,
+            "max_abs_jerk": float(np.abs(jerk_[:, i]).max()) if len(jerk_) else 0.0,
             "mean_speed": float(v.mean()),
             "mean_abs_thw_error": float(np.abs(thw - cfg.cacc.t_hw).mean()) if thw.size else float("nan"),
             "episode_reward": float(terms["reward"][:, j].sum()),

@@ -90,7 +90,7 @@ class CACCController(Controller):
     def act(self, state: PlatoonState, ego: int) -> float:
         """CACC acceleration of ``ego`` [m/s^2]."""
         p = self.p
-        gap, v_ego = state.x[ego - 1] - state.length - state.x[ego], state.v[ego]
+        gap, v_ego = state.gap(ego), state.v[ego]
         e = spacing_error(gap, v_ego, p)
         e_prev = self._e_prev.get(ego)
         if self.difference and e_prev is not None:

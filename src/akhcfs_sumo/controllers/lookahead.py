@@ -18,10 +18,10 @@ import numpy as np
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers.cacc import CACCParams, cacc_acceleration, cacc_params
 from akhcfs_sumo.jit import formula
-from akhcfs_sumo.mdp import RewardParams, comfort_term, reward, reward_params, state_vector
+from akhcfs_sumo.mdp import RewardParams, comfort_term, jerk, reward, reward_params, state_vector
 from akhcfs_sumo.policy import ActorNet, actor_action
 from akhcfs_sumo.vehicles.lag import lag_step
-from akhcfs_sumo.vehicles.platoon import PlatoonParams, platoon_params, platoon_step
+from akhcfs_sumo.vehicles.platoon import PlatoonParams, bumper_gap, platoon_params, platoon_step
 
 
 class LookaheadParams(NamedTuple):
@@ -72,7 +72,7 @@ def front_rollout(x: Any, v: Any, a: Any, is_av: Any, ego: int, head_v: Any, p: 
     for t in range(head_v.shape[0]):
         for i in range(1, n):
             if is_av[i]:
-                cmds[i] = cacc_acceleration(xs[i - 1] - length - xs[i], vs[i - 1], vs[i], as_[i], p.cacc)
+                cmds[i] = cacc_acceleration(bumper_gap(xs[i - 1], xs[i], length), vs[i - 1], vs[i], as_[i], p.cacc)
         platoon_step(xs, vs, as_, is_av, head_v[t], cmds, v_next, p.platoon)
         out.xp[t + 1], out.vp[t + 1], out.vh[t + 1], out.xh[t + 1] = xs[n - 1], vs[n - 1], vs[0], xs[0]
 
@@ -94,11 +94,11 @@ def ego_step(xe: float, ve: float, ae: float, u: float, pred: Prediction, t: int
     """
     v2, a2 = lag_step(ve, ae, u, p.platoon.lag)
     x2 = xe + p.platoon.idm.dt * v2
-    jerk = (a2 - ae) / p.platoon.idm.dt  # Eq. (10)
+    j = jerk(a2, ae, p.platoon.idm.dt)  # Eq. (10)
     if jerk_only:
-        return x2, v2, a2, comfort_term(jerk, p.reward)
+        return x2, v2, a2, comfort_term(j, p.reward)
     x_err, v_err, v_ego, _, v_err0 = ego_observation(x2, v2, pred, t + 1, p.platoon.length)
-    return x2, v2, a2, reward(x_err, v_err, v_ego, v_err0, jerk, p.reward)
+    return x2, v2, a2, reward(x_err, v_err, v_ego, v_err0, j, p.reward)
 
 
 @formula
@@ -127,7 +127,7 @@ def ego_rollout_sums(xe: float, ve: float, ae: float, pred: Prediction, use_td3:
             obs[0], obs[1], obs[2], obs[3], obs[4] = o
             u = actor_action(obs, net, work)
         else:
-            u = cacc_acceleration(pred.xp[t] - length - xe, pred.vp[t], ve, ae, p.cacc)
+            u = cacc_acceleration(bumper_gap(pred.xp[t], xe, length), pred.vp[t], ve, ae, p.cacc)
         xe, ve, ae, r = ego_step(xe, ve, ae, u, pred, t, p, False)
         acc += disc * r
         disc *= gamma

@@ -24,7 +24,7 @@ from akhcfs_sumo.errors import RoadTooShortError
 from akhcfs_sumo.sim.backend import Backend
 from akhcfs_sumo.sim.cosim import vehicle_ids
 from akhcfs_sumo.vehicles.lag import lag_params, lag_step
-from akhcfs_sumo.vehicles.platoon import initial_state, platoon_extent
+from akhcfs_sumo.vehicles.platoon import bumper_gap, initial_state, platoon_extent
 
 
 @dataclass
@@ -53,7 +53,8 @@ class Trace:
     @property
     def gaps(self) -> np.ndarray:
         """Bumper gap of each follower to its predecessor, shape (T, n-1)."""
-        return self.x[:, :-1] - self.length - self.x[:, 1:]
+        gaps: np.ndarray = bumper_gap(self.x[:, :-1], self.x[:, 1:], self.length)
+        return gaps
 
 
 @dataclass
@@ -104,6 +105,9 @@ class PlatoonRun:
     or a bumper gap <= ``sim.collision_gap``) is recorded and ends the run.
     """
 
+    collision_pair: tuple[str, str] | None
+    """SUMO ids (rear vehicle, front vehicle) of the collision; None without one or when no follower was named"""
+
     def __init__(self, event: Event, scenario: str, cfg: Config, backend: Backend, road: float | None = None) -> None:
         self.event, self.scenario, self.cfg = event, scenario, cfg
         n_f = len(scenario)
@@ -149,7 +153,7 @@ class PlatoonRun:
             state.a[i] = an
         x, L, gap_min = state.x, state.length, cfg.sim.collision_gap
         for i in range(1, len(x)):
-            if x[i - 1] - L - x[i] <= gap_min:
+            if bumper_gap(x[i - 1], x[i], L) <= gap_min:
                 self._collide(i, "gap")
                 return True
         if sumo_col:
@@ -217,8 +221,9 @@ def run_event(event: Event, scenario: str, controller: Controller, cfg: Config, 
     energy = run.backend.energy()
     if energy is not None:
         extras["energy"] = energy
-    if getattr(controller, "decisions", None):
-        extras["decisions"] = list(controller.decisions)
+    decisions: Sequence[tuple[float, ...]] | None = getattr(controller, "decisions", None)
+    if decisions:
+        extras["decisions"] = list(decisions)
     return RunResult(event.event_id, scenario, controller.name, seed, len(us), run.n_steps, run.collision,
                      run.collision_step, run.collision_pair, run.collision_source, run.n_nonfinite, run.n_clipped,
                      time.perf_counter() - t0, trace, extras, run.collision_follower)

@@ -21,6 +21,12 @@ from akhcfs_sumo.vehicles.idm import IDMParams, idm_next_speed, idm_params
 from akhcfs_sumo.vehicles.lag import LagParams, lag_params, lag_step
 
 
+@formula
+def bumper_gap(x_front: Any, x_ego: Any, length: float) -> Any:
+    """The bumper-to-bumper gap ``x_front - L - x_ego`` [m] (x_error of Eq. 6; floats or arrays)."""
+    return x_front - length - x_ego
+
+
 @dataclass
 class PlatoonState:
     """State of the platoon at step k (mutable; controllers must copy what they keep).
@@ -51,7 +57,7 @@ class PlatoonState:
 
     def gap(self, i: int) -> float:
         """Bumper-to-bumper gap of vehicle i to its predecessor i-1 [m] (x_error of Eq. 6)."""
-        return self.x[i - 1] - self.length - self.x[i]
+        return bumper_gap(self.x[i - 1], self.x[i], self.length)
 
     def copy(self) -> PlatoonState:
         """An independent copy (for lookahead rollouts)."""
@@ -118,7 +124,7 @@ def move_platoon(x: Any, v: Any, a: Any, is_av: Any, v_next: Any, p: PlatoonPara
     n = len(x)
     for i in range(1, n):
         if not is_av[i]:
-            v_next[i] = idm_next_speed(v[i], v[i - 1], x[i - 1] - length - x[i], p.idm)
+            v_next[i] = idm_next_speed(v[i], v[i - 1], bumper_gap(x[i - 1], x[i], length), p.idm)
     for i in range(n):
         if not is_av[i]:
             a[i] = (v_next[i] - v[i]) / dt

@@ -20,6 +20,7 @@ from akhcfs_sumo.controllers.cacc import cacc_acceleration
 from akhcfs_sumo.controllers.lookahead import LookaheadParams, Prediction, ego_observation, ego_step
 from akhcfs_sumo.jit import formula
 from akhcfs_sumo.policy import ActorNet, actor_action
+from akhcfs_sumo.vehicles.platoon import bumper_gap
 
 DEFAULT_SEED = 88172645463325252
 """xorshift state used when a decision's seed is 0"""
@@ -118,7 +119,7 @@ def mcts_search(xe: float, ve: float, ae: float, pred: Prediction, max_depth: in
                 x2, v2, a2, r = ego_step(x0, v0, a0, blend(a_td3, a_cacc, H[j]), pred, d, p, s.jerk_only)  # Eq. (16)
                 parent[c], depth[c], sx[c], sv[c], sa[c] = node, d + 1, x2, v2, a2
                 rewards[c] = r
-                terminal[c] = pred.xp[d + 1] - length - x2 <= p.collision_gap or d + 1 >= max_depth
+                terminal[c] = bumper_gap(pred.xp[d + 1], x2, length) <= p.collision_gap or d + 1 >= max_depth
             n_nodes += K
         r = rewards[node]
         while node >= 0:  # back-propagation
