@@ -17,12 +17,15 @@ import typing
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
+from typing import TYPE_CHECKING, Any, Literal, TypeVar, cast, get_args, get_origin, get_type_hints
 
 import yaml
 
 from akhcfs_sumo.errors import ConfigError
 from akhcfs_sumo.paths import CONTROLLERS_DIR, EXPERIMENTS_DIR
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
 
 @dataclass(frozen=True)
@@ -209,7 +212,7 @@ T = TypeVar("T")
 
 def config_hash(obj: Any) -> str:
     """Stable sha256 (16 hex digits) of a dataclass or plain data, key order independent."""
-    data = dataclasses.asdict(obj) if dataclasses.is_dataclass(obj) else obj
+    data = dataclasses.asdict(cast("DataclassInstance", obj)) if dataclasses.is_dataclass(obj) else obj
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
@@ -259,7 +262,7 @@ def _coerce(value: Any, tp: Any, key: str) -> Any:
             raise ConfigError(f"config key '{key}': expected a string, got {type(value).__name__} {value!r}")
         return value
     if dataclasses.is_dataclass(tp):
-        return from_dict(tp, value, prefix=key)
+        return from_dict(cast("type[DataclassInstance]", tp), value, prefix=key)
     return value
 
 
@@ -341,7 +344,7 @@ def parse_override(text: str) -> tuple[list[str], Any]:
 
 def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
     """Return a copy of ``data`` with dotted ``KEY=VALUE`` overrides applied."""
-    out = json.loads(json.dumps(data))
+    out: dict[str, Any] = json.loads(json.dumps(data))
     for text in overrides:
         keys, value = parse_override(text)
         node = out
@@ -397,5 +400,5 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
 
 def dump_yaml(obj: Any) -> str:
     """YAML text of a dataclass (for records next to results)."""
-    data = dataclasses.asdict(obj) if dataclasses.is_dataclass(obj) else obj
+    data = dataclasses.asdict(cast("DataclassInstance", obj)) if dataclasses.is_dataclass(obj) else obj
     return yaml.safe_dump(data, sort_keys=False)

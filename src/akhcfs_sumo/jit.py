@@ -20,7 +20,7 @@ from __future__ import annotations
 import hashlib
 import types
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any, TypeGuard, TypeVar
 
 from numba import njit
 
@@ -36,7 +36,7 @@ def formula(fn: F) -> F:
     return fn
 
 
-def is_formula(obj: object) -> bool:
+def is_formula(obj: object) -> TypeGuard[Callable[..., Any]]:
     """True for a function marked with :func:`formula`."""
     return bool(getattr(obj, _MARK, False))
 
@@ -89,3 +89,27 @@ def _sources_digest(fn: Callable[..., Any]) -> str:
         for f in sorted((f for f in seen if f.__code__.co_filename == path), key=lambda f: f.__qualname__):
             h.update(f.__code__.co_code)
     return h.hexdigest()[:8]
+
+
+class Kernel:
+    """A formula's twin for one hot call site whose argument types never change (a controller's decision).
+
+    The first call goes through numba's dispatcher (type resolution, compilation or cache load); later calls go
+    straight to the compiled entry point of that signature, skipping the per-call type resolution of every
+    argument (a few microseconds for records of arrays, which a controller pays at every step for every AV).
+    """
+
+    def __init__(self, fn: Callable[..., Any]) -> None:
+        self.twin = compiled(fn)
+        self._entry: Callable[..., Any] | None = None
+
+    def __call__(self, *args: Any) -> Any:
+        """Call the twin (the first call resolves and remembers the signature of ``args``)."""
+        entry = self._entry
+        if entry is not None:
+            return entry(*args)
+        out = self.twin(*args)
+        sig = tuple(self.twin.typeof_pyval(a) for a in args)
+        self._entry = self.twin.overloads[sig].entry_point
+        return out
+

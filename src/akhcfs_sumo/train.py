@@ -29,7 +29,8 @@ from matplotlib.figure import Figure
 from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
-from akhcfs_sumo.agents.td3 import TD3Agent, TD3Config
+from akhcfs_sumo.agents.td3 import TD3Agent
+from akhcfs_sumo.agents.td3_config import TD3Config
 from akhcfs_sumo.config import Config, config_hash
 from akhcfs_sumo.data.events import Catalogue, Event
 from akhcfs_sumo.errors import CheckpointError, ConfigError, Terminated
@@ -82,6 +83,7 @@ def split_holdout(train: Catalogue, fraction: float, seed: int) -> tuple[list[Ev
 
 def evaluate_policy(agent: TD3Agent, events: list[Event], scenarios: list[str], cfg: Config) -> dict[str, float]:
     """Noise-free returns of the greedy policy on ``events`` x ``scenarios`` (platoon model)."""
+    returns: list[float]
     returns, collisions, steps, jerks = [], 0, 0, []
     rp, backend = reward_params(cfg), make_backend("model", cfg)
     for ev in events:

@@ -24,12 +24,14 @@ _TORCH_ACT: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {"tanh": torch.t
 
 def _relu_backward(grad: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
     """dL/dz from dL/dh for h = relu(z), given h."""
-    return torch.ops.aten.threshold_backward.default(grad, out, 0.0)
+    dz: torch.Tensor = torch.ops.aten.threshold_backward.default(grad, out, 0.0)
+    return dz
 
 
 def _tanh_backward(grad: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
     """dL/dz from dL/dh for h = tanh(z), given h."""
-    return torch.ops.aten.tanh_backward.default(grad, out)
+    dz: torch.Tensor = torch.ops.aten.tanh_backward.default(grad, out)
+    return dz
 
 
 _TORCH_ACT_BWD: dict[str, Callable[[torch.Tensor, torch.Tensor], torch.Tensor]] = {

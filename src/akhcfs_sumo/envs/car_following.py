@@ -84,7 +84,8 @@ class CarFollowingEnv(gymnasium.Env):
         f = normalised_observation if self.normalise else observation
         return np.asarray(f(self.run.state, self.ego), dtype=np.float32)
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode: sample (or take from ``options``: event, scenario, ego) and build the platoon."""
         super().reset(seed=seed)
         options = options or {}
@@ -101,7 +102,7 @@ class CarFollowingEnv(gymnasium.Env):
         self._cacc.reset(scenario, self.cfg)
         return self._obs(), {"event_id": event.event_id, "scenario": scenario, "ego": self.ego}
 
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Apply the ego's acceleration; the other AVs act by the co-player; humans by IDM."""
         run = self.run
         if run is None:
@@ -115,7 +116,7 @@ class CarFollowingEnv(gymnasium.Env):
         r = step_reward(st, self.ego, a_prev, self._reward)  # Eq. (15)
         terminated = bool(hit)
         truncated = bool(not hit and st.k >= run.n_steps)
-        info = {"k": st.k}
+        info: dict[str, Any] = {"k": st.k}
         if hit:
             info["collision_pair"] = run.collision_pair
         return self._obs(), float(r), terminated, truncated, info

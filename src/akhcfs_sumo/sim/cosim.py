@@ -13,6 +13,7 @@ import os
 import re
 import shutil
 import time
+from collections.abc import Callable
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -203,7 +204,7 @@ class SumoPlatoon:
         self._spd = ls.vehicle.getSpeed
         self._set = ls.vehicle.setSpeed
         self._step = ls.simulationStep
-        self._ncol = ls.simulation.getCollidingVehiclesNumber
+        self._ncol: Callable[[], int] = ls.simulation.getCollidingVehiclesNumber
         self.fuel_mg = [0.0] * len(self.ids)
         self.co2_mg = [0.0] * len(self.ids)
         # the state SUMO holds now is the initial state

@@ -75,7 +75,8 @@ def idm_candidate_speed(v: float, v_lead: float, gap: float, p: IDMParams, respe
     s0 = p.min_gap if respect_min_gap else 0.0
     d_star = s0 + max(0.0, v * p.tau + v * (v - v_lead) / two_sqrt_ab)  # Eq. (24)
     g = max(gap, MIN_GAP_DIVISOR)
-    acc = p.accel * (1.0 - (v / p.v_desired) ** p.delta - (d_star * d_star) / (g * g))  # Eq. (23), as SUMO writes it
+    acc: float = p.accel * (1.0 - (v / p.v_desired) ** p.delta
+                            - (d_star * d_star) / (g * g))  # Eq. (23), as SUMO writes it
     return max(0.0, v + acc * p.dt)
 
 

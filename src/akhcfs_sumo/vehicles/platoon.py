@@ -57,7 +57,8 @@ class PlatoonState:
 
     def gap(self, i: int) -> float:
         """Bumper-to-bumper gap of vehicle i to its predecessor i-1 [m] (x_error of Eq. 6)."""
-        return bumper_gap(self.x[i - 1], self.x[i], self.length)
+        g: float = bumper_gap(self.x[i - 1], self.x[i], self.length)
+        return g
 
     def copy(self) -> PlatoonState:
         """An independent copy (for lookahead rollouts)."""

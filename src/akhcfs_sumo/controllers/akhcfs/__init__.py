@@ -21,7 +21,7 @@ from akhcfs_sumo.controllers.base import Controller
 from akhcfs_sumo.controllers.lookahead import lookahead_params
 from akhcfs_sumo.controllers.td3 import load_policy
 from akhcfs_sumo.errors import ConfigError
-from akhcfs_sumo.jit import compiled
+from akhcfs_sumo.jit import Kernel
 from akhcfs_sumo.vehicles.platoon import HeadPredictor, PlatoonState
 
 __all__ = ["AKHCFSController", "mix_seed"]
@@ -48,12 +48,12 @@ class AKHCFSController(Controller):
         self.p: AKHCFSConfig = (from_dict(AKHCFSConfig, {**dataclasses.asdict(cfg.akhcfs), **overrides},
                                           prefix="akhcfs") if overrides else cfg.akhcfs)
         self.policy = load_policy(cfg, policy_path)
-        self._decide = compiled(decide)
+        self._decide = Kernel(decide)
         self._d = decision_params(self.p)
         self._ws = new_workspace(self.p.horizon, len(self.p.r_actions), self.policy.net)
         self._configure(cfg)
         self.seed = 0
-        self.decisions: list[tuple[int, int, float, float, float, float, float, float, float]] = []
+        self.decisions: list[tuple[float, ...]] = []  # (k, ego, N, P_N, R, H, a_TD3, a_CACC, command)
 
     def _configure(self, cfg: Config) -> None:
         self.cfg = cfg
@@ -75,10 +75,11 @@ class AKHCFSController(Controller):
 
     def decide(self, state: PlatoonState, ego: int) -> np.ndarray:
         """Full decision record [a, N, P_N, R, H, a_TD3, a_CACC] for ``ego`` at ``state``."""
-        head_v = np.array(self.head.speeds(state, self.p.horizon))
+        head_v = np.array(self.head.speeds(state, self.p.horizon), dtype=np.float64)
         is_av = np.array(state.is_av, dtype=np.bool_)
-        self._decide(np.array(state.x), np.array(state.v), np.array(state.a), is_av, ego, head_v, self._lp, self._d,
-                     self.policy.net, mix_seed(self.seed, state.k, ego), self._ws)
+        f8 = np.float64
+        self._decide(np.array(state.x, dtype=f8), np.array(state.v, dtype=f8), np.array(state.a, dtype=f8), is_av, ego,
+                     head_v, self._lp, self._d, self.policy.net, mix_seed(self.seed, state.k, ego), self._ws)
         return self._ws.out.copy()
 
     def act(self, state: PlatoonState, ego: int) -> float:
