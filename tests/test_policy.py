@@ -92,7 +92,8 @@ def test_actor_net_packing_and_defaults():
     ws, bs = random_layers(rng, [3, 4, 2])
     net = actor_net(ws, bs, "relu")
     assert list(net.dims) == [3, 4, 2] and net.relu and net.params.dtype == np.float64
-    np.testing.assert_array_equal(net.params, np.concatenate([ws[0].ravel(), bs[0], ws[1].ravel(), bs[1]]))
+    # each layer: W^T row-major (unit by unit, its inputs contiguous), then the bias
+    np.testing.assert_array_equal(net.params, np.concatenate([ws[0].T.ravel(), bs[0], ws[1].T.ravel(), bs[1]]))
     np.testing.assert_array_equal(net.obs_scale, np.ones(3))
     np.testing.assert_array_equal(net.center, [0.0, 0.0])
     np.testing.assert_array_equal(net.half, [1.0, 1.0])

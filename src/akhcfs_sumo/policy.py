@@ -3,7 +3,7 @@
 :func:`actor_forward` is the only forward pass of an actor in the package: the TD3 controller, the hybrids'
 compiled lookahead (through its twin, :mod:`akhcfs_sumo.jit`), the learner's acting (``agents/td3.py``) and the
 gymnasium path all call it. A network is an :class:`ActorNet` record: its layers packed into one float64
-vector (layer i: the ``(in, out)`` weight matrix row-major, then the ``(out,)`` bias), the layer widths, the
+vector (layer i: the transpose of its ``(in, out)`` weight matrix row-major, then the ``(out,)`` bias), the layer widths, the
 input scale, the hidden activation and the affine map of the tanh output onto the action bounds.
 
 Each output is ``center + half * tanh(z)`` with ``z = b_j + sum_m h_m W_mj`` accumulated from the bias in input
@@ -12,7 +12,9 @@ order, and each hidden unit ``act(z)`` with the same sum; ``tests/test_policy.py
 The policy file (``controllers/td3_policy.pt``, written by ``make train``) holds only the actor's weights and
 the metadata of its training, as tensors and plain types; it is read with ``torch.load(weights_only=True)``
 and checked (format, shapes, network size against the configured one), so a corrupt, truncated or mismatched
-file is a :class:`~akhcfs_sumo.errors.CheckpointError` naming the file.
+file is a :class:`~akhcfs_sumo.errors.CheckpointError` naming the file. torch is imported only by the two
+functions that read or write such a file (:func:`save_policy`, :class:`Policy`): every controller imports this
+module, and a run that reads no policy file (CACC) does not pay torch's import (~1 s per worker process).
 """
 
 from __future__ import annotations
@@ -25,7 +27,6 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
-import torch
 
 from akhcfs_sumo.errors import CheckpointError
 from akhcfs_sumo.io import atomic_write_bytes
@@ -41,7 +42,7 @@ class ActorNet(NamedTuple):
     """An actor network as the forward pass reads it (see the module docstring for the packing)."""
 
     params: np.ndarray
-    """all weights and biases, float64, layer by layer (W row-major, then b)"""
+    """all weights and biases, float64, layer by layer: W^T row-major (unit by unit), then b"""
     dims: np.ndarray
     """layer widths, int64: ``[n_in, hidden_1, ..., n_out]``"""
     obs_scale: np.ndarray
@@ -62,7 +63,7 @@ def actor_net(weights: Sequence[np.ndarray], biases: Sequence[np.ndarray], activ
         raise ValueError(f"unknown activation {activation!r} (tanh or relu)")
     parts: list[np.ndarray] = []
     for w, b in zip(weights, biases, strict=True):
-        parts.append(np.asarray(w, dtype=np.float64).ravel())
+        parts.append(np.asarray(w, dtype=np.float64).T.ravel())  # W^T row-major: each unit's inputs contiguous
         parts.append(np.asarray(b, dtype=np.float64).ravel())
     dims = np.array([np.shape(weights[0])[0]] + [np.shape(w)[1] for w in weights], dtype=np.int64)
     n_in, n_out = int(dims[0]), int(dims[-1])
@@ -81,7 +82,11 @@ def actor_workspace(net: ActorNet) -> np.ndarray:
 
 @formula
 def actor_forward(obs: Any, net: ActorNet, work: Any) -> None:
-    """The actor's deterministic action for one raw observation, written into ``work[2, :n_out]``."""
+    """The actor's deterministic action for one raw observation, written into ``work[2, :n_out]``.
+
+    Unit j of a layer computes ``z = b_j + h_0 W_0j + h_1 W_1j + ...``, summed from the bias in input order;
+    four units are summed side by side (independent sums, each in that order, so the result is the same).
+    """
     dims, prm = net.dims, net.params
     n_layers = dims.shape[0] - 1
     for m in range(dims[0]):
@@ -92,10 +97,28 @@ def actor_forward(obs: Any, net: ActorNet, work: Any) -> None:
         last = layer == n_layers - 1
         dst = 2 if last else 1 - src
         b_off = off + n_in * n_out
+        j = 0
+        while j < n_out:
+            r0 = off + j * n_in  # row j of W^T: unit j's input weights, contiguous
+            if j + 4 <= n_out:
+                r1, r2, r3 = r0 + n_in, r0 + 2 * n_in, r0 + 3 * n_in
+                z0, z1, z2, z3 = prm[b_off + j], prm[b_off + j + 1], prm[b_off + j + 2], prm[b_off + j + 3]
+                for m in range(n_in):
+                    hm = work[src, m]
+                    z0 += hm * prm[r0 + m]
+                    z1 += hm * prm[r1 + m]
+                    z2 += hm * prm[r2 + m]
+                    z3 += hm * prm[r3 + m]
+                work[dst, j], work[dst, j + 1], work[dst, j + 2], work[dst, j + 3] = z0, z1, z2, z3
+                j += 4
+            else:
+                z = prm[b_off + j]
+                for m in range(n_in):
+                    z += work[src, m] * prm[r0 + m]
+                work[dst, j] = z
+                j += 1
         for j in range(n_out):
-            z = prm[b_off + j]
-            for m in range(n_in):
-                z += work[src, m] * prm[off + m * n_out + j]
+            z = work[dst, j]
             if last:
                 work[dst, j] = net.center[j] + net.half[j] * math.tanh(z)
             elif net.relu:
@@ -136,6 +159,8 @@ def act(net: ActorNet, obs: Any, work: np.ndarray | None = None) -> np.ndarray:
 def save_policy(path: str | Path, weights: Sequence[np.ndarray], biases: Sequence[np.ndarray], activation: str,
                 act_low: float, act_high: float, meta: dict[str, Any]) -> Path:
     """Write a policy file atomically (tensors and plain types only)."""
+    import torch  # deferred: torch is needed only to read/write policy files (~1 s import)
+
     p = Path(path)
     payload = {
         "format": POLICY_FORMAT, "version": POLICY_VERSION, "activation": activation,
@@ -154,6 +179,8 @@ class Policy:
     """A loaded actor: weights (in, out), biases, activation, bounds, training metadata and its :class:`ActorNet`."""
 
     def __init__(self, path: str | Path, expect_hidden: Sequence[int] | None = None) -> None:
+        import torch  # deferred: torch is needed only to read/write policy files (~1 s import)
+
         p = Path(path)
         self.path = p
         if not p.is_file():

@@ -23,7 +23,7 @@ from akhcfs_sumo.controllers.base import Controller
 from akhcfs_sumo.controllers.cacc import CACCController
 from akhcfs_sumo.controllers.lookahead import lookahead_params, new_prediction, one_step_rewards
 from akhcfs_sumo.controllers.td3 import TD3Controller
-from akhcfs_sumo.jit import compiled
+from akhcfs_sumo.jit import Kernel
 from akhcfs_sumo.vehicles.platoon import HeadPredictor, PlatoonState
 
 BETA = 0.5
@@ -41,7 +41,7 @@ class HCFSController(Controller):
         self.cacc = CACCController(cfg)
         self.beta = beta
         self.last: dict[int, tuple[float, float, float, float]] = {}
-        self._rewards = compiled(one_step_rewards)
+        self._rewards = Kernel(one_step_rewards)
         self._pred = new_prediction(1)
         self._cand = np.zeros(2)
         self._r = np.zeros(2)
@@ -70,9 +70,10 @@ class HCFSController(Controller):
         a_rl = self.rl.act(state, ego)
         a_cacc = self.cacc.act(state, ego)
         self._cand[0], self._cand[1] = a_rl, a_cacc
-        self._rewards(np.array(state.x), np.array(state.v), np.array(state.a), np.array(state.is_av, dtype=np.bool_),
-                      ego, np.array(self.head.speeds(state, 1)), self._cand, self._lp, self._pred,
-                      self._r)  # Pseudo-code 1, line 4
+        f8 = np.float64
+        self._rewards(np.array(state.x, dtype=f8), np.array(state.v, dtype=f8), np.array(state.a, dtype=f8),
+                      np.array(state.is_av, dtype=np.bool_), ego, np.array(self.head.speeds(state, 1), dtype=f8),
+                      self._cand, self._lp, self._pred, self._r)  # Pseudo-code 1, line 4
         r_rl, r_cacc = float(self._r[0]), float(self._r[1])
         if r_rl > r_cacc:  # Eq. (2): alpha = 0 -> beta = 0
             a = a_rl

@@ -15,7 +15,7 @@ import numpy as np
 
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers.base import Controller
-from akhcfs_sumo.jit import compiled
+from akhcfs_sumo.jit import Kernel
 from akhcfs_sumo.mdp import observation
 from akhcfs_sumo.paths import CONTROLLERS_DIR
 from akhcfs_sumo.policy import Policy, actor_action, actor_workspace
@@ -45,11 +45,11 @@ class TD3Controller(Controller):
         self.cfg = cfg
         self.policy = load_policy(cfg, policy_path)
         self._work = actor_workspace(self.policy.net)
-        self._action = compiled(actor_action)
+        self._action = Kernel(actor_action)
 
     def act(self, state: Any, ego: int) -> float:
         """The actor's deterministic action for the ego's Eq. (6) state [m/s^2]."""
-        return float(self._action(np.array(observation(state, ego)), self.policy.net, self._work))
+        return float(self._action(np.array(observation(state, ego), dtype=np.float64), self.policy.net, self._work))
 
     def describe(self) -> dict[str, Any]:
         """Policy file and its training record."""
