@@ -33,8 +33,14 @@ DEFERRED_IMPORTS: dict[tuple[str, str], str] = {
     ("akhcfs_sumo.sim", "sumo"): "probing for the sumo / sumo-gui binary of the eclipse-sumo wheel (PATH otherwise)",
     ("akhcfs_sumo.data.smoothing", "scipy"): "scipy.signal (~0.5 s to import) only for the opt-in smoothing, not "
                                              "on every `akhcfs` start through data.build",
+    ("akhcfs_sumo.policy", "torch"): "torch (~1 s to import) only to read/write policy files: every controller "
+                                     "imports akhcfs_sumo.policy, and a CACC-only sweep worker never loads torch",
 }
-"""Allowed function-level imports: (module or package of modules, imported top-level package) -> why."""
+"""Allowed function-level imports: (module or package of modules, imported top-level package) -> why.
+
+(``akhcfs_sumo.cli`` loads each command's module with ``importlib.import_module`` from its ``COMMANDS`` table, the
+one place commands are loaded lazily; that is a call, not an import statement, and needs no entry here.)
+"""
 
 
 # ---------------------------------------------------------------------------------------------------------------

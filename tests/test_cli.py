@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import importlib
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from akhcfs_sumo.cli import build_parser, main
+from akhcfs_sumo.cli import COMMANDS, SWEEP_BACKENDS, Command, build_parser, load_command, main
+from akhcfs_sumo.sweep import BACKENDS
 
 FT = 0.3048
 NGSIM_COLS = ["Vehicle_ID", "Frame_ID", "Total_Frames", "Global_Time", "Local_X", "Local_Y", "Global_X", "Global_Y",
@@ -53,6 +57,32 @@ def test_every_subcommand_has_help(capsys):
             parser.parse_args([*cmd, "--help"])
         assert e.value.code == 0
         assert "usage: akhcfs" in capsys.readouterr().out
+
+
+HEAVY = ("torch", "pandas", "matplotlib", "gymnasium", "tensorboard", "numba", "numpy", "scipy", "libsumo")
+
+
+def test_the_parser_imports_no_command_and_nothing_heavy():
+    # `akhcfs --help`, every bad-input error and every spawned sweep worker (which re-runs the console script)
+    # import akhcfs_sumo.cli: it loads a command's module only when that command runs (COMMANDS)
+    code = ("import sys, akhcfs_sumo.cli as c; c.build_parser().parse_args(['evaluate', '--workers', '3']); "
+            f"print(sorted(m for m in {HEAVY!r} if m in sys.modules)); "
+            "print(sorted(m for m in sys.modules if m.startswith('akhcfs_sumo.cli.')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.splitlines() == ["[]", "[]"]
+
+
+def test_every_command_is_in_the_table_and_loads():
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "cmd")
+    assert set(sub.choices or ()) == set(COMMANDS)
+    for name, target in COMMANDS.items():
+        module, _, func = target.partition(":")
+        assert callable(load_command(name)) and load_command(name) is getattr(importlib.import_module(module), func)
+    assert isinstance(parser.parse_args(["scenarios"]).func, Command)
+    assert SWEEP_BACKENDS == BACKENDS  # the parser's copy of the sweep's backends
+    with pytest.raises(KeyError):
+        Command("nope")
 
 
 def test_experiment_on_shipped_data_writes_table_and_provenance(tmp_path, capsys):

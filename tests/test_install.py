@@ -135,7 +135,7 @@ def test_wheel_carries_the_resources_and_no_results(build):
         for rel, name in res.items():  # byte-identical copies of the repository folders
             assert z.read(name) == (build["source"] / rel).read_bytes(), rel
         info = json.loads(z.read(f"{PKG}/_build_info.json"))
-        assert f"{PKG}/py.typed" in names and f"{PKG}/cli.py" in names
+        assert f"{PKG}/py.typed" in names and f"{PKG}/cli/__init__.py" in names
     assert info["version"] == "0.1.0"
     assert info["git_commit"] == build["head"]
     assert info["git_describe"].startswith(build["head"][:12])

@@ -20,7 +20,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from akhcfs_sumo.cli import add_evaluate_parser, parse_seeds
+from akhcfs_sumo.cli import add_evaluate_parser
+from akhcfs_sumo.cli.evaluate import parse_seeds
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers import make_controller
 from akhcfs_sumo.errors import ConfigError, ScenarioError, UserError

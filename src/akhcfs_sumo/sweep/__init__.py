@@ -1,9 +1,10 @@
 """The evaluation sweep (``akhcfs evaluate``) and the resumable runner under ``akhcfs experiment``.
 
 Every (controller, scenario, event, seed) is one independent task. Tasks run in worker processes -- one libsumo
-simulation per process, ``torch.set_num_threads(1)`` in every worker -- through the standard library's
-``multiprocessing.Pool`` (spawn context, ``imap_unordered``, ``maxtasksperchild``) or, with backend ``ray``,
-``ray.util.multiprocessing.Pool`` (joining ``RAY_ADDRESS`` when set, else a local Ray); the code path is the same.
+simulation per process, one torch thread in every worker (which loads torch only to read a policy file) -- through
+the standard library's ``multiprocessing.Pool`` (spawn context, ``imap_unordered``, ``maxtasksperchild``) or, with
+backend ``ray``, ``ray.util.multiprocessing.Pool`` (joining ``RAY_ADDRESS`` when set, else a local Ray); the code
+path is the same.
 The single-controller experiment runs the same tasks in the calling process.
 
 Each finished run's record is written atomically by the parent to ``<out>/runs/<key>.json`` (key: controller,

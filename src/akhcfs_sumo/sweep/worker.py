@@ -5,6 +5,11 @@
 Both seed the global generators per task (so a run never depends on what ran before it in the same process), build
 a fresh controller, run the event on the process's one SUMO simulation (emissions on) and compute the record with
 :func:`~akhcfs_sumo.sweep.records.run_record`. :func:`init_worker` is the pool initializer.
+
+torch is not imported here: a worker loads it only when a controller reads a policy file
+(:mod:`akhcfs_sumo.policy`), so a CACC-only worker starts without it (~1 s less per worker process). Its state is
+set wherever it is loaded: the thread-count variables (``OMP_NUM_THREADS`` ...) are set before it is imported, and
+:func:`init_worker` and :func:`seed_torch` set its threads and seed once it is in ``sys.modules``.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ import os
 import random
 import resource
 import signal
+import sys
 import threading
 import time
 import traceback
@@ -24,7 +30,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 from akhcfs_sumo.config import Config, config_hash
 from akhcfs_sumo.controllers import make_controller
@@ -47,7 +52,7 @@ class WorkerSettings:
     watch_parent: bool = False
     """exit when the parent process dies (process backend: orphaned pool workers would otherwise linger)"""
     torch_threads: int = 1
-    """``torch.set_num_threads`` in every worker"""
+    """torch threads in every worker (``OMP_NUM_THREADS`` and friends; ``torch.set_num_threads`` if it is loaded)"""
     ignore_sigint: bool = True
     """ignore Ctrl-C in the worker (the parent handles it and terminates the pool)"""
 
@@ -73,8 +78,10 @@ def init_worker(settings: WorkerSettings) -> None:
     if settings.ignore_sigint:
         with contextlib.suppress(ValueError):  # not the main thread (some Ray actors): nothing to do
             signal.signal(signal.SIGINT, signal.SIG_IGN)
-    torch.set_num_threads(settings.torch_threads)
     import_plugins(settings.plugins)
+    torch = sys.modules.get("torch")  # loaded already (e.g. by a plugin): set it up now
+    if torch is not None:
+        torch.set_num_threads(settings.torch_threads)
     if settings.watch_parent:
         threading.Thread(target=_watch_parent, args=(os.getppid(),), name="akhcfs-parent-watchdog",
                          daemon=True).start()
@@ -119,11 +126,18 @@ def task_rng_seed(task: Task) -> int:
     return int.from_bytes(hashlib.sha256(raw).digest()[:4], "little")
 
 
+def seed_torch(seed: int) -> None:
+    """Seed torch's global generator if torch is loaded in this process (no run needs torch otherwise)."""
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.manual_seed(seed)
+
+
 def seed_globals(seed: int) -> None:
-    """Seed Python's, numpy's and torch's global generators, so a run never depends on what ran before it."""
+    """Seed Python's, numpy's and (if loaded) torch's global generators: a run never depends on what ran before."""
     random.seed(seed)
     np.random.seed(seed)
-    torch.manual_seed(seed)
+    seed_torch(seed)
 
 
 def _backend_for(cfg: Config) -> Backend:
@@ -148,8 +162,10 @@ def close_backends() -> None:
 def _compute(task: Task) -> tuple[dict[str, Any], float]:
     """The run itself and everything computed from its trace: (the record, the run's wall time [s])."""
     cfg, ev = task.cfg, task.event
-    seed_globals(task_rng_seed(task))
+    seed = task_rng_seed(task)
+    seed_globals(seed)
     controller = make_controller(task.controller, cfg, **dict(task.controller_options))
+    seed_torch(seed)  # the controller may have loaded torch just now (reading its policy file)
     backend = _backend_for(cfg)
     max_steps = task.max_steps
     if task.mode == "window" and task.window is not None:
