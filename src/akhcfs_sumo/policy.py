@@ -3,8 +3,8 @@
 :func:`actor_forward` is the only forward pass of an actor in the package: the TD3 controller, the hybrids'
 compiled lookahead (through its twin, :mod:`akhcfs_sumo.jit`), the learner's acting (``agents/td3.py``) and the
 gymnasium path all call it. A network is an :class:`ActorNet` record: its layers packed into one float64
-vector (layer i: the transpose of its ``(in, out)`` weight matrix row-major, then the ``(out,)`` bias), the layer widths, the
-input scale, the hidden activation and the affine map of the tanh output onto the action bounds.
+vector (layer i: the transpose of its ``(in, out)`` weight matrix row-major, then the ``(out,)`` bias), the
+layer widths, the input scale, the hidden activation and the affine map of the tanh output onto the bounds.
 
 Each output is ``center + half * tanh(z)`` with ``z = b_j + sum_m h_m W_mj`` accumulated from the bias in input
 order, and each hidden unit ``act(z)`` with the same sum; ``tests/test_policy.py`` checks it against torch.
