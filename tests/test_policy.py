@@ -91,9 +91,12 @@ def test_actor_net_packing_and_defaults():
     rng = np.random.default_rng(0)
     ws, bs = random_layers(rng, [3, 4, 2])
     net = actor_net(ws, bs, "relu")
-    assert list(net.dims) == [3, 4, 2] and net.relu and net.params.dtype == np.float64
-    # each layer: W^T row-major (unit by unit, its inputs contiguous), then the bias
-    np.testing.assert_array_equal(net.params, np.concatenate([ws[0].T.ravel(), bs[0], ws[1].T.ravel(), bs[1]]))
+    assert list(net.dims) == [3, 4, 2] and net.relu
+    # each layer: W^T (unit by unit, its inputs contiguous) and the bias, float64
+    for w_t, b, w, b0 in zip(net.weights_t, net.biases, ws, bs, strict=True):
+        assert w_t.dtype == np.float64 and w_t.flags.c_contiguous
+        np.testing.assert_array_equal(w_t, w.T)
+        np.testing.assert_array_equal(b, b0)
     np.testing.assert_array_equal(net.obs_scale, np.ones(3))
     np.testing.assert_array_equal(net.center, [0.0, 0.0])
     np.testing.assert_array_equal(net.half, [1.0, 1.0])

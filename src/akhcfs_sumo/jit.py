@@ -59,7 +59,7 @@ def compiled(fn: Callable[..., Any]) -> Any:
         clone = types.FunctionType(fn.__code__, env, fn.__name__, fn.__defaults__, fn.__closure__)
         clone.__qualname__ = f"{fn.__qualname__}_{_sources_digest(fn)}"
         clone.__module__, clone.__doc__ = fn.__module__, fn.__doc__
-        twin = njit(cache=True)(clone)
+        twin = njit(cache=True, inline="always")(clone)
         _TWINS[fn] = twin
     return twin
 

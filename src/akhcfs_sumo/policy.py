@@ -2,9 +2,9 @@
 
 :func:`actor_forward` is the only forward pass of an actor in the package: the TD3 controller, the hybrids'
 compiled lookahead (through its twin, :mod:`akhcfs_sumo.jit`), the learner's acting (``agents/td3.py``) and the
-gymnasium path all call it. A network is an :class:`ActorNet` record: its layers packed into one float64
-vector (layer i: the transpose of its ``(in, out)`` weight matrix row-major, then the ``(out,)`` bias), the
-layer widths, the input scale, the hidden activation and the affine map of the tanh output onto the bounds.
+gymnasium path all call it. A network is an :class:`ActorNet` record: per layer the transpose of its
+``(in, out)`` weight matrix and its bias, the layer widths, the input scale, the hidden activation and the affine
+map of the tanh output onto the bounds.
 
 Each output is ``center + half * tanh(z)`` with ``z = b_j + sum_m h_m W_mj`` accumulated from the bias in input
 order, and each hidden unit ``act(z)`` with the same sum; ``tests/test_policy.py`` checks it against torch.
@@ -41,8 +41,11 @@ POLICY_VERSION = 1
 class ActorNet(NamedTuple):
     """An actor network as the forward pass reads it (see the module docstring for the packing)."""
 
-    params: np.ndarray
-    """all weights and biases, float64, layer by layer: W^T row-major (unit by unit), then b"""
+    weights_t: tuple[np.ndarray, ...]
+    """per layer, the transpose of its ``(in, out)`` weight matrix, float64 C-contiguous ``(out, in)``: unit j's
+    input weights are row j"""
+    biases: tuple[np.ndarray, ...]
+    """per layer, the bias ``(out,)``, float64"""
     dims: np.ndarray
     """layer widths, int64: ``[n_in, hidden_1, ..., n_out]``"""
     obs_scale: np.ndarray
@@ -61,18 +64,17 @@ def actor_net(weights: Sequence[np.ndarray], biases: Sequence[np.ndarray], activ
     """Pack layers (``weights[i]`` of shape (in, out), ``biases[i]`` of shape (out,)) into an :class:`ActorNet`."""
     if activation not in ("tanh", "relu"):
         raise ValueError(f"unknown activation {activation!r} (tanh or relu)")
-    parts: list[np.ndarray] = []
-    for w, b in zip(weights, biases, strict=True):
-        parts.append(np.asarray(w, dtype=np.float64).T.ravel())  # W^T row-major: each unit's inputs contiguous
-        parts.append(np.asarray(b, dtype=np.float64).ravel())
-    dims = np.array([np.shape(weights[0])[0]] + [np.shape(w)[1] for w in weights], dtype=np.int64)
+    w_t = tuple(np.ascontiguousarray(np.asarray(w, dtype=np.float64).T) for w in weights)
+    b = tuple(np.ascontiguousarray(np.asarray(x, dtype=np.float64).ravel()) for x in biases)
+    if len(w_t) != len(b) or not w_t:
+        raise ValueError(f"an actor needs as many bias vectors as weight matrices (>= 1), got {len(w_t)}, {len(b)}")
+    dims = np.array([w_t[0].shape[1]] + [w.shape[0] for w in w_t], dtype=np.int64)
     n_in, n_out = int(dims[0]), int(dims[-1])
     scale = np.ones(n_in) if obs_scale is None else np.asarray(obs_scale, dtype=np.float64).reshape(n_in)
     low = np.broadcast_to(np.asarray(act_low, dtype=np.float64), (n_out,))
     high = np.broadcast_to(np.asarray(act_high, dtype=np.float64), (n_out,))
-    return ActorNet(np.ascontiguousarray(np.concatenate(parts)), dims, np.ascontiguousarray(scale),
-                    activation == "relu", np.ascontiguousarray(0.5 * (high + low)),
-                    np.ascontiguousarray(0.5 * (high - low)))
+    return ActorNet(w_t, b, dims, np.ascontiguousarray(scale), activation == "relu",
+                    np.ascontiguousarray(0.5 * (high + low)), np.ascontiguousarray(0.5 * (high - low)))
 
 
 def actor_workspace(net: ActorNet) -> np.ndarray:
@@ -87,45 +89,43 @@ def actor_forward(obs: Any, net: ActorNet, work: Any) -> None:
     Unit j of a layer computes ``z = b_j + h_0 W_0j + h_1 W_1j + ...``, summed from the bias in input order;
     four units are summed side by side (independent sums, each in that order, so the result is the same).
     """
-    dims, prm = net.dims, net.params
-    n_layers = dims.shape[0] - 1
-    for m in range(dims[0]):
-        work[0, m] = obs[m] / net.obs_scale[m]
-    src, off = 0, 0
+    weights_t, biases, scale = net.weights_t, net.biases, net.obs_scale  # locals: cheaper than field reads in loops
+    relu, center, half = net.relu, net.center, net.half
+    n_layers = len(weights_t)
+    for m in range(scale.shape[0]):
+        work[0, m] = obs[m] / scale[m]
+    src = 0
     for layer in range(n_layers):
-        n_in, n_out = dims[layer], dims[layer + 1]
+        w = weights_t[layer]
+        b = biases[layer]
+        n_out, n_in = w.shape
         last = layer == n_layers - 1
         dst = 2 if last else 1 - src
-        b_off = off + n_in * n_out
         j = 0
+        while j + 4 <= n_out:
+            z0, z1, z2, z3 = b[j], b[j + 1], b[j + 2], b[j + 3]
+            for m in range(n_in):
+                hm = work[src, m]
+                z0 += hm * w[j, m]
+                z1 += hm * w[j + 1, m]
+                z2 += hm * w[j + 2, m]
+                z3 += hm * w[j + 3, m]
+            work[dst, j], work[dst, j + 1], work[dst, j + 2], work[dst, j + 3] = z0, z1, z2, z3
+            j += 4
         while j < n_out:
-            r0 = off + j * n_in  # row j of W^T: unit j's input weights, contiguous
-            if j + 4 <= n_out:
-                r1, r2, r3 = r0 + n_in, r0 + 2 * n_in, r0 + 3 * n_in
-                z0, z1, z2, z3 = prm[b_off + j], prm[b_off + j + 1], prm[b_off + j + 2], prm[b_off + j + 3]
-                for m in range(n_in):
-                    hm = work[src, m]
-                    z0 += hm * prm[r0 + m]
-                    z1 += hm * prm[r1 + m]
-                    z2 += hm * prm[r2 + m]
-                    z3 += hm * prm[r3 + m]
-                work[dst, j], work[dst, j + 1], work[dst, j + 2], work[dst, j + 3] = z0, z1, z2, z3
-                j += 4
-            else:
-                z = prm[b_off + j]
-                for m in range(n_in):
-                    z += work[src, m] * prm[r0 + m]
-                work[dst, j] = z
-                j += 1
+            z = b[j]
+            for m in range(n_in):
+                z += work[src, m] * w[j, m]
+            work[dst, j] = z
+            j += 1
         for j in range(n_out):
             z = work[dst, j]
             if last:
-                work[dst, j] = net.center[j] + net.half[j] * math.tanh(z)
-            elif net.relu:
+                work[dst, j] = center[j] + half[j] * math.tanh(z)
+            elif relu:
                 work[dst, j] = max(z, 0.0)
             else:
                 work[dst, j] = math.tanh(z)
-        off = b_off + n_out
         src = dst
 
 
@@ -139,7 +139,7 @@ def actor_action(obs: Any, net: ActorNet, work: Any) -> float:
 @formula
 def actor_batch(obs: Any, net: ActorNet, work: Any, out: Any) -> None:
     """:func:`actor_forward` for every row of ``obs`` (batch, n_in) into ``out`` (batch, n_out)."""
-    n_out = net.dims[net.dims.shape[0] - 1]
+    n_out = net.center.shape[0]
     for r in range(obs.shape[0]):
         actor_forward(obs[r], net, work)
         for j in range(n_out):

@@ -19,7 +19,7 @@ from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers.cacc import CACCParams, cacc_acceleration, cacc_params
 from akhcfs_sumo.jit import formula
 from akhcfs_sumo.mdp import RewardParams, comfort_term, jerk, reward, reward_params, state_vector
-from akhcfs_sumo.policy import ActorNet, actor_action
+from akhcfs_sumo.policy import ActorNet, actor_forward
 from akhcfs_sumo.vehicles.lag import lag_step
 from akhcfs_sumo.vehicles.platoon import PlatoonParams, bumper_gap, platoon_params, platoon_step
 
@@ -125,7 +125,8 @@ def ego_rollout_sums(xe: float, ve: float, ae: float, pred: Prediction, use_td3:
         if use_td3:
             o = ego_observation(xe, ve, pred, t, length)
             obs[0], obs[1], obs[2], obs[3], obs[4] = o
-            u = actor_action(obs, net, work)
+            actor_forward(obs, net, work)  # the actor's action lands in work[2, 0]
+            u = work[2, 0]
         else:
             u = cacc_acceleration(bumper_gap(pred.xp[t], xe, length), pred.vp[t], ve, ae, p.cacc)
         xe, ve, ae, r = ego_step(xe, ve, ae, u, pred, t, p, False)

@@ -29,7 +29,7 @@ from akhcfs_sumo.controllers.lookahead import (
     new_prediction,
 )
 from akhcfs_sumo.jit import formula
-from akhcfs_sumo.policy import ActorNet, actor_action, actor_workspace
+from akhcfs_sumo.policy import ActorNet, actor_forward, actor_workspace
 
 DECISION_FIELDS = ("a", "N", "P_N", "R", "H", "a_td3", "a_cacc")
 """What :func:`decide` returns, in order (N = 0 when H = 0 by Eq. 17; P_N and R are then NaN)."""
@@ -95,7 +95,8 @@ def decide(x: Any, v: Any, a: Any, is_av: Any, ego: int, head_v: Any, p: Lookahe
     obs = np.zeros(5)
     o = ego_observation(xe, ve, pred, 0, p.platoon.length)
     obs[0], obs[1], obs[2], obs[3], obs[4] = o
-    a_td3 = actor_action(obs, net, ws.actor)
+    actor_forward(obs, net, ws.actor)  # the actor's action lands in ws.actor[2, 0]
+    a_td3 = ws.actor[2, 0]
     a_cacc = cacc_acceleration(o[0], pred.vp[0], ve, ae, p.cacc)
     ego_rollout_sums(xe, ve, ae, pred, True, net, ws.actor, p, d.gamma, ws.r_td3)  # Pseudo-code 2, TD3 branch
     ego_rollout_sums(xe, ve, ae, pred, False, net, ws.actor, p, d.gamma, ws.r_cacc)  # Pseudo-code 2, CACC branch

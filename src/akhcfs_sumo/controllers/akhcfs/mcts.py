@@ -19,7 +19,7 @@ from akhcfs_sumo.controllers.akhcfs.kalman import blend, kalman_gain
 from akhcfs_sumo.controllers.cacc import cacc_acceleration
 from akhcfs_sumo.controllers.lookahead import LookaheadParams, Prediction, ego_observation, ego_step
 from akhcfs_sumo.jit import formula
-from akhcfs_sumo.policy import ActorNet, actor_action
+from akhcfs_sumo.policy import ActorNet, actor_forward
 from akhcfs_sumo.vehicles.platoon import bumper_gap
 
 DEFAULT_SEED = 88172645463325252
@@ -111,7 +111,8 @@ def mcts_search(xe: float, ve: float, ae: float, pred: Prediction, max_depth: in
             x0, v0, a0 = sx[node], sv[node], sa[node]
             o = ego_observation(x0, v0, pred, d, length)
             obs[0], obs[1], obs[2], obs[3], obs[4] = o
-            a_td3 = actor_action(obs, net, work)
+            actor_forward(obs, net, work)  # the actor's action lands in work[2, 0]
+            a_td3 = work[2, 0]
             a_cacc = cacc_acceleration(o[0], pred.vp[d], v0, a0, p.cacc)
             first[node] = n_nodes
             for j in range(K):
