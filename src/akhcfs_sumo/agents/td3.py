@@ -38,7 +38,7 @@ from akhcfs_sumo.agents.networks import _TORCH_ACT, _TORCH_ACT_BWD, NumpyActor, 
 from akhcfs_sumo.agents.replay import ReplayBuffer
 from akhcfs_sumo.agents.td3_config import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, TD3Config
 from akhcfs_sumo.errors import CheckpointError, ConfigError
-from akhcfs_sumo.policy import act, actor_net
+from akhcfs_sumo.policy import ActorNet, act, actor_net
 
 
 class TD3Agent:
@@ -116,6 +116,8 @@ class TD3Agent:
         # numpy views sharing memory with the actor's parameters (updated in place by Adam and restore)
         self._np_w = tuple(w.numpy() for w in self._aw)
         self._np_b = tuple(b.numpy() for b in self._ab)
+        self._net: ActorNet | None = None  # the packed actor, rebuilt when actor_updates moves (see _actor)
+        self._net_key = -1
         self._last_td: torch.Tensor | None = None
         self._last_q1: torch.Tensor | None = None
 
@@ -132,11 +134,21 @@ class TD3Agent:
             shape = (*np.shape(obs)[:-1], self.act_dim)
             a = self._rng_act.uniform(-1.0, 1.0, size=shape)
         else:
-            a = act(actor_net(self._np_w, self._np_b, self.cfg.actor_activation), obs)
+            a = self._actor(obs)
             if explore and self.cfg.act_noise > 0.0:
                 a = a + self._rng_act.normal(0.0, self.cfg.act_noise, size=a.shape)
                 np.clip(a, -1.0, 1.0, out=a)
         return (self._center + self._half * a).astype(np.float32)
+
+    def _actor(self, obs: np.ndarray) -> np.ndarray:
+        """The actor's normalised output in [-1, 1] through the package's one forward pass.
+
+        The packed network is rebuilt only after the actor's weights changed (an update or a restore).
+        """
+        if self._net_key != self.actor_updates or self._net is None:
+            self._net = actor_net(self._np_w, self._np_b, self.cfg.actor_activation)
+            self._net_key = self.actor_updates
+        return act(self._net, obs)
 
     def normalize_action(self, act: np.ndarray) -> np.ndarray:
         """Env-unit action -> [-1, 1] (clipped)."""
@@ -350,6 +362,7 @@ class TD3Agent:
 
     def _load_state(self, state: dict[str, Any], p: Path) -> None:
         """Copy a verified checkpoint state into this (structurally identical) agent."""
+        self._net = None  # the weights change under the packed actor
         try:
             low, high = state["act_low"].numpy(), state["act_high"].numpy()
             if not (np.array_equal(low, self.act_low) and np.array_equal(high, self.act_high)):
