@@ -309,6 +309,15 @@ def _validate(obj: Any, prefix: str) -> None:
                 raise ConfigError(f"config key '{key}': must be >= 0, got {v}")
 
 
+def _yaml_where(exc: yaml.YAMLError) -> str:
+    """Where and why YAML failed, on one line: `` at line L, column C: <problem>`` (plus a hint for tabs)."""
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None) or (str(exc).splitlines() or ["unknown error"])[0]
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    hint = " (tabs are not allowed in YAML indentation: use spaces)" if "\\t" in repr(problem) else ""
+    return f"{where}: {problem}{hint}"
+
+
 def read_yaml(path: str | Path) -> dict[str, Any]:
     """Read a YAML mapping with ``yaml.safe_load``; ConfigError naming the file on any problem."""
     p = Path(path)
@@ -317,7 +326,7 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     try:
         data = yaml.safe_load(p.read_text())
     except yaml.YAMLError as exc:
-        raise ConfigError(f"config file {p}: not valid YAML ({str(exc).splitlines()[0]})") from None
+        raise ConfigError(f"config file {p}: not valid YAML{_yaml_where(exc)}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"config file {p}: unreadable ({exc})") from None
     if data is None:

@@ -12,14 +12,21 @@ from typing import Any
 from akhcfs_sumo.config import build_config
 from akhcfs_sumo.controllers import make_controller
 from akhcfs_sumo.data.build import load_data
+from akhcfs_sumo.errors import UserError
 from akhcfs_sumo.scenarios import parse_scenario
 from akhcfs_sumo.sim.cosim import SumoPlatoon
 from akhcfs_sumo.sim.run import run_event
+
+SCREENSHOT_FORMATS = (".png", ".jpg", ".jpeg", ".bmp", ".gif")
+"""image formats sumo-gui's screenshot writes (chosen by the file's extension)"""
 
 
 def run(args: argparse.Namespace) -> int:
     """Open sumo-gui on one run (same code path as the headless run)."""
     scenario = parse_scenario(args.scenario)
+    if args.screenshot and Path(args.screenshot).suffix.lower() not in SCREENSHOT_FORMATS:
+        raise UserError(f"--screenshot {args.screenshot}: sumo-gui writes {', '.join(SCREENSHOT_FORMATS)} files; "
+                        "name the file with one of these extensions")
     cfg = build_config(args.controller, args.config, args.overrides)
     cat = load_data(args.data)
     event = cat[args.event] if args.event else (cat.subset("test")[0] if cat.split_of else cat[0])
