@@ -36,3 +36,32 @@ def test_screenshot_needs_an_image_extension_before_sumo_starts(tmp_path: Path, 
     line = one_error_line(capsys, ["gui", "--steps", "2", "--screenshot", str(tmp_path / name)])
     assert "--screenshot" in line and ".png" in line
     assert not (tmp_path / name).exists()
+
+
+def test_data_without_a_split_says_all_events_run(tmp_path: Path, capsys):
+    """A per-event CSV has no train/test split: the default --split test runs all events and says so."""
+    import json
+
+    rows = ["event_id,t,x,v"] + [f"mine:1,{k * 0.1:.1f},{k * 1.0:.1f},10" for k in range(300)]
+    data = tmp_path / "events.csv"
+    data.write_text("\n".join(rows) + "\n")
+    out = tmp_path / "o"
+    assert main(["experiment", "--data", str(data), "--events", "1", "--out", str(out), "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert f"note: {data} has no train/test split, so all 1 events run" in err
+    assert json.loads((out / "run.json").read_text())["split"] == "all"
+
+
+@pytest.mark.parametrize(("controller", "option", "expect"), [
+    ("cacc", "kp=-3", r"unknown option\(s\) kp \(it takes no options\); kp is a config key: --set cacc\.kp=\.\.\."),
+    ("hcfs", "betta=0.3", r"unknown option\(s\) betta \(it takes rl, beta, policy_path\)"),
+    ("td3", "polcy_path=x.pt", r"unknown option\(s\) polcy_path \(it takes policy_path\)"),
+    ("akhcfs", "horizonx=3", r"unknown config key 'akhcfs\.horizonx' \(allowed in 'akhcfs': \[.*'horizon'"),
+])
+def test_unknown_controller_option_lists_the_valid_ones(tmp_path: Path, capsys, controller, option, expect):
+    import re
+
+    line = one_error_line(capsys, ["experiment", "--controller", controller, "--controller-set", option,
+                                   "--events", "1", "--out", str(tmp_path / "o")])
+    assert re.search(expect, line), line
+    assert "TypeError" not in line and "__init__" not in line

@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from akhcfs_sumo.cli.common import DEFAULT_DATA
+from akhcfs_sumo.cli.common import DEFAULT_DATA, effective_split
 from akhcfs_sumo.config import build_config
 from akhcfs_sumo.controllers import available
 from akhcfs_sumo.data.build import load_data
@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     data_info: dict[str, Any] = {}
     if not args.stress_only:
         cat = load_data(args.data)
-        split = args.split if (cat.split_of or args.split == "all") else "all"
+        split = effective_split(cat, args.split, args.data)
         events = select_events(cat, split, args.events, args.event_id)
         data_info = {"data": args.data or DEFAULT_DATA,
                      "data_version": cat.data_version, "split": split, "n_events_selected": len(events)}

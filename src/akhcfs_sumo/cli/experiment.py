@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from akhcfs_sumo.cli.common import DEFAULT_DATA, plain_name
+from akhcfs_sumo.cli.common import DEFAULT_DATA, effective_split, plain_name
 from akhcfs_sumo.config import build_config, parse_override
 from akhcfs_sumo.controllers import available
 from akhcfs_sumo.data.build import load_data
@@ -26,13 +26,13 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"unknown controller {args.controller!r}; available: {', '.join(available())}")
     cfg = build_config(controller, args.config, args.overrides)
     cat = load_data(args.data)
-    events = select_events(cat, args.split if (cat.split_of or args.split == "all") else "all", args.events,
-                           args.event_id)
+    split = effective_split(cat, args.split, args.data)
+    events = select_events(cat, split, args.events, args.event_id)
     name = args.name or f"{controller}_{'-'.join(scenarios) if len(scenarios) < 4 else 'all'}"
     plain_name(name)
     out = Path(args.out) if args.out else RESULTS_DIR / name
     spec = ExperimentSpec(controller, tuple(scenarios), tuple(events), args.seed or 0, out, cat.data_version,
-                          args.data or DEFAULT_DATA, args.split)
+                          args.data or DEFAULT_DATA, split)
     options = {}
     for text in args.controller_set:
         keys, value = parse_override(text)
