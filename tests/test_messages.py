@@ -65,3 +65,11 @@ def test_unknown_controller_option_lists_the_valid_ones(tmp_path: Path, capsys, 
                                    "--events", "1", "--out", str(tmp_path / "o")])
     assert re.search(expect, line), line
     assert "TypeError" not in line and "__init__" not in line
+
+
+def test_user_event_ids_never_pass_for_built_in_stress_events(tmp_path: Path, capsys):
+    rows = ["event_id,t,x,v"] + [f"stress:mine,{k * 0.1:.1f},{k * 1.0:.1f},10" for k in range(300)]
+    data = tmp_path / "events.csv"
+    data.write_text("\n".join(rows) + "\n")
+    line = one_error_line(capsys, ["experiment", "--data", str(data), "--events", "1", "--out", str(tmp_path / "o")])
+    assert "'stress:mine'" in line and "reserved for the built-in stress events" in line

@@ -285,6 +285,19 @@ def _csv_header(path: Path) -> list[str]:
     return [t.strip().strip('"').lower() for t in re.split(r"[,\s]+", first.strip()) if t.strip()]
 
 
+RESERVED_ID_PREFIX = "stress:"
+"""event ids with this prefix are the built-in synthetic stress events (akhcfs_sumo.stress)"""
+
+
+def _no_reserved_ids(cat: Catalogue, path: Path) -> Catalogue:
+    """``cat``, or a DataError if one of its ids could be taken for a built-in stress event."""
+    clash = [i for i in cat.ids if str(i).startswith(RESERVED_ID_PREFIX)]
+    if clash:
+        raise DataError(f"{path}: event id {clash[0]!r} starts with {RESERVED_ID_PREFIX!r}, which is reserved for "
+                        f"the built-in stress events ({len(clash)} such ids); rename them")
+    return cat
+
+
 def load_data(path: str | Path | None) -> Catalogue:
     """The event catalogue of every command: the shipped one by default, else a user's file or folder (``--data``)."""
     if path is None:
@@ -315,7 +328,7 @@ def load_events(path: str | Path, *, units: Literal["ft", "m"] = "ft",
     p = Path(path)
     if p.is_dir():
         if (p / EVENTS_CSV).is_file():
-            return load_catalogue(p)
+            return _no_reserved_ids(load_catalogue(p), p)
         raise DataError(f"{p}: folder is not a catalogue (no {EVENTS_CSV}); accepted: {ACCEPTED_FORMATS}")
     if not p.exists():
         raise DataError(f"{p}: no such file or folder; accepted: {ACCEPTED_FORMATS}")
@@ -327,7 +340,7 @@ def load_events(path: str | Path, *, units: Literal["ft", "m"] = "ft",
     if ext == ".csv":
         header = _csv_header(p)
         if set(EVENT_CSV_COLUMNS) <= set(header):
-            return Catalogue(read_event_csv(p))
+            return _no_reserved_ids(Catalogue(read_event_csv(p)), p)
     events = extract.read_ngsim_events(p, units=units, lanes=lanes, min_duration=min_duration, smooth=smooth,
                                        cutoff_hz=cutoff_hz, default_length=default_length,
                                        drop_lane_changers=drop_lane_changers, location=location,
@@ -335,4 +348,4 @@ def load_events(path: str | Path, *, units: Literal["ft", "m"] = "ft",
     if not events:
         raise DataError(f"{p}: no car-following event of at least {min_duration:g} s in lanes "
                         f"{list(lanes) if lanes is not None else 'all'}")
-    return Catalogue(events)
+    return _no_reserved_ids(Catalogue(events), p)

@@ -185,8 +185,8 @@ def load_tables(out_dir: str | Path) -> dict[str, Any]:
             raise SweepError(f"{out / n} does not exist: run `akhcfs evaluate` for this folder first")
     try:
         manifest = json.loads((out / "sweep.json").read_text())
-        res = pd.read_csv(out / "results.csv", keep_default_na=True)
-        runs = pd.read_csv(out / "runs.csv", keep_default_na=True)
+        res = pd.read_csv(out / "results.csv", keep_default_na=True, low_memory=False)  # one dtype per column
+        runs = pd.read_csv(out / "runs.csv", keep_default_na=True, low_memory=False)
         failed = pd.read_csv(out / "failed.csv") if (out / "failed.csv").is_file() else pd.DataFrame()
         cases = pd.read_csv(out / "cases.csv") if (out / "cases.csv").is_file() else pd.DataFrame()
         timings = pd.read_csv(out / "timings.csv") if (out / "timings.csv").is_file() else pd.DataFrame()
