@@ -73,3 +73,12 @@ def test_user_event_ids_never_pass_for_built_in_stress_events(tmp_path: Path, ca
     data.write_text("\n".join(rows) + "\n")
     line = one_error_line(capsys, ["experiment", "--data", str(data), "--events", "1", "--out", str(tmp_path / "o")])
     assert "'stress:mine'" in line and "reserved for the built-in stress events" in line
+
+
+def test_terminal_says_how_many_runs_were_reused(tmp_path: Path, capsys):
+    out = tmp_path / "o"
+    argv = ["experiment", "--events", "2", "--out", str(out), "--no-progress"]
+    assert main(argv) == 0
+    assert "cacc: 2 runs in HAAA" in capsys.readouterr().out
+    assert main(argv) == 0
+    assert f"cacc: 2 runs (2 reused from {out}, 0 run now) in HAAA" in capsys.readouterr().out

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 from akhcfs_sumo.cli.common import DEFAULT_DATA, effective_split, plain_name
@@ -42,7 +43,9 @@ def run(args: argparse.Namespace) -> int:
     df = run_experiment(spec, cfg, controller_options=options, progress=not args.no_progress)
     tab = summary_table(df)
     n_runs = df.drop_duplicates(["scenario", "event_id"]).shape[0]
-    print(f"\n{controller}: {n_runs} runs in {', '.join(scenarios)}; "
+    n_reused = int(json.loads((out / "run.json").read_text()).get("n_resumed", 0))
+    reused = f" ({n_reused} reused from {out}, {n_runs - n_reused} run now)" if n_reused else ""
+    print(f"\n{controller}: {n_runs} runs{reused} in {', '.join(scenarios)}; "
           f"collisions: {int(df['collision'].sum())}; results in {out}/results.csv\n")
     print(format_table(tab))
     return 0
