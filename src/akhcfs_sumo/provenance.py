@@ -26,20 +26,36 @@ def build_info() -> dict[str, Any]:
     return info if isinstance(info, dict) else {}
 
 
-def _git_describe() -> str | None:
-    """``git describe --always --dirty --abbrev=12`` of the checkout (no optional locks taken), None if it fails."""
+RESULT_PATHS = ("experiments/results", "benchmarks/RESULTS.md", "benchmarks/results.json",
+                "benchmarks/td3_pendulum.json", "benchmarks/compare_issue9.md")
+"""committed outputs: their changes do not make the code dirty (writing one result must not taint the next)"""
+
+
+def _git(*args: str) -> subprocess.CompletedProcess[str] | None:
     try:
-        out = subprocess.run(["git", "--no-optional-locks", "-C", str(REPO_ROOT), "describe", "--always", "--dirty",
-                              "--abbrev=12"], capture_output=True, text=True, timeout=10, check=False)
+        return subprocess.run(["git", "--no-optional-locks", "-C", str(REPO_ROOT), *args], capture_output=True,
+                              text=True, timeout=10, check=False)
     except (OSError, subprocess.SubprocessError):
         return None
-    return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else None
+
+
+def _git_describe() -> str | None:
+    """The commit (``git describe --always --abbrev=12``) plus ``-dirty`` if a tracked file outside the committed
+    results (:data:`RESULT_PATHS`) differs from it; None if git fails.
+    """
+    out = _git("describe", "--always", "--abbrev=12")
+    if out is None or out.returncode != 0 or not out.stdout.strip():
+        return None
+    changed = _git("status", "--porcelain", "--untracked-files=no", "--", ".",
+                   *(f":(exclude){p}" for p in RESULT_PATHS))
+    dirty = changed is None or changed.returncode != 0 or bool(changed.stdout.strip())
+    return out.stdout.strip() + ("-dirty" if dirty else "")
 
 
 def code_version() -> str:
     """The version of the running code, as every result records it.
 
-    In a checkout: ``git describe --always --dirty --abbrev=12`` of the repository. Installed: the ``git describe``
+    In a checkout: the commit, ``-dirty`` when code or inputs differ from it (committed results do not count). Installed: the ``git describe``
     of the checkout the wheel was built from (``_build_info.json``). Otherwise ``v<package version>``, or
     ``unknown``.
     """
