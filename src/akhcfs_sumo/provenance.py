@@ -40,8 +40,9 @@ def _git(*args: str) -> subprocess.CompletedProcess[str] | None:
 
 
 def _git_describe() -> str | None:
-    """The commit (``git describe --always --abbrev=12``) plus ``-dirty`` if a tracked file outside the committed
-    results (:data:`RESULT_PATHS`) differs from it; None if git fails.
+    """The commit (``git describe --always --abbrev=12``), ``-dirty`` if code or inputs differ from it.
+
+    Tracked files outside the committed results (:data:`RESULT_PATHS`) count; None if git fails.
     """
     out = _git("describe", "--always", "--abbrev=12")
     if out is None or out.returncode != 0 or not out.stdout.strip():
@@ -55,7 +56,8 @@ def _git_describe() -> str | None:
 def code_version() -> str:
     """The version of the running code, as every result records it.
 
-    In a checkout: the commit, ``-dirty`` when code or inputs differ from it (committed results do not count). Installed: the ``git describe``
+    In a checkout: the commit, ``-dirty`` when code or inputs differ from it (committed results do not
+    count). Installed: the ``git describe``
     of the checkout the wheel was built from (``_build_info.json``). Otherwise ``v<package version>``, or
     ``unknown``.
     """
