@@ -69,11 +69,16 @@ WORKERS: dict[str, Callable[..., dict[str, Any]]] = {"learn": worker_learn, "spe
 """The workers of this module by kind."""
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the worker the JSON argument names and print its result as JSON."""
+def run_worker(workers: dict[str, Callable[..., dict[str, Any]]], argv: list[str] | None = None) -> int:
+    """Run the worker a JSON argument names (``{"kind": ..., "kwargs": {...}}``) and print its result as JSON."""
     spec = json.loads((argv if argv is not None else sys.argv[1:])[0])
-    print(json.dumps(WORKERS[spec["kind"]](**spec["kwargs"])))
+    print(json.dumps(workers[spec["kind"]](**spec["kwargs"])))
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one of this module's workers (see :func:`run_worker`)."""
+    return run_worker(WORKERS, argv)
 
 
 if __name__ == "__main__":

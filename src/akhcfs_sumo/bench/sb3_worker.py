@@ -6,8 +6,6 @@ Only this module imports Stable-Baselines3 (the optional ``sb3`` extra), and onl
 
 from __future__ import annotations
 
-import json
-import sys
 import time
 from collections.abc import Callable
 from typing import Any, cast
@@ -19,7 +17,7 @@ from stable_baselines3 import TD3
 from stable_baselines3.common.noise import NormalActionNoise
 
 from akhcfs_sumo.agents import TD3Config
-from akhcfs_sumo.bench.pendulum_worker import make_env, single_thread
+from akhcfs_sumo.bench.pendulum_worker import make_env, run_worker, single_thread
 
 
 def worker_speed_sb3(cfg_dict: dict[str, Any], steps: int, flush_denormal: bool,
@@ -56,10 +54,8 @@ WORKERS: dict[str, Callable[..., dict[str, Any]]] = {"speed_sb3": worker_speed_s
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the worker the JSON argument names and print its result as JSON."""
-    spec = json.loads((argv if argv is not None else sys.argv[1:])[0])
-    print(json.dumps(WORKERS[spec["kind"]](**spec["kwargs"])))
-    return 0
+    """Run one of this module's workers (see :func:`~akhcfs_sumo.bench.pendulum_worker.run_worker`)."""
+    return run_worker(WORKERS, argv)
 
 
 if __name__ == "__main__":

@@ -61,12 +61,10 @@ class AKHCFSController(Controller):
         self.head = HeadPredictor("constant_speed")  # the oracle (ablation) is bound per event
 
     def reset(self, scenario: str, cfg: Config, seed: int = 0) -> None:
-        """New run: new parameters (if cfg changed), new seed, empty decision trace."""
-        if cfg is not self.cfg:
-            self._configure(cfg)
+        """New run: the run's parameters, its seed, an empty decision trace."""
+        self._configure(cfg)  # also resets the head prediction (the oracle is bound per event)
         self.seed = int(seed)
         self.decisions = []
-        self.head = HeadPredictor("constant_speed")
 
     def bind_event(self, head_v_next: list[float]) -> None:
         """Keep the recording only for the oracle head prediction (ablation)."""
