@@ -16,7 +16,9 @@ compare        ``akhcfs_sumo.cli.experiment:compare``      the result tables (pa
 evaluate       ``akhcfs_sumo.cli.evaluate:run``            the sweep (controllers, SUMO, pandas)
 report         ``akhcfs_sumo.cli.report:run``              the report (matplotlib)
 gui            ``akhcfs_sumo.cli.gui:run``                 sumo-gui through libsumo
-data           ``akhcfs_sumo.cli.data:run``                the event catalogue (``data build`` / ``data info``)
+plot           ``akhcfs_sumo.cli.plot:run``                one headless run and its picture (matplotlib)
+data           ``akhcfs_sumo.cli.data:run``                the event catalogue (``data build`` / ``info`` /
+                                                           ``events``)
 train          ``akhcfs_sumo.cli.train:run``               TD3 training (torch, gymnasium, tensorboard)
 bench          ``akhcfs_sumo.cli.bench:run``               the benchmarks
 scenarios      ``akhcfs_sumo.cli.scenarios:run``           the scenario names
@@ -52,6 +54,7 @@ COMMANDS: dict[str, str] = {
     "evaluate": "akhcfs_sumo.cli.evaluate:run",
     "report": "akhcfs_sumo.cli.report:run",
     "gui": "akhcfs_sumo.cli.gui:run",
+    "plot": "akhcfs_sumo.cli.plot:run",
     "data": "akhcfs_sumo.cli.data:run",
     "train": "akhcfs_sumo.cli.train:run",
     "bench": "akhcfs_sumo.cli.bench:run",
@@ -181,7 +184,28 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(g)
     g.set_defaults(func=Command("gui"))
 
-    d = sub.add_parser("data", help="build or describe event catalogues")
+    pl = sub.add_parser("plot", help="draw one run to PNG: speed, gap, acceleration, jerk (and H of the hybrids)",
+                        description="Run one event headless (SUMO by default) and draw every vehicle's speed, gap "
+                                    "to its predecessor, acceleration and jerk over time, plus the blend weight H "
+                                    "for hcfs / akhcfs; --csv also writes the per-step trajectory, --from-csv "
+                                    "draws a saved one without running.")
+    pl.add_argument("--scenario", default=None, help="H/A string (default HAAA)")
+    pl.add_argument("--controller", default=None, help="controller name (default cacc)")
+    pl.add_argument("--event", default=None, help="event id (default: the first test event; `akhcfs data events` "
+                                                   "lists them)")
+    pl.add_argument("--steps", type=int, default=None, help="stop after N steps (default: the whole event)")
+    pl.add_argument("--backend", default=None, help="sumo (default: headless libsumo) or model (the platoon model)")
+    pl.add_argument("--out", required=True, metavar="PNG", help="the picture to write (.png)")
+    pl.add_argument("--csv", default=None, metavar="FILE",
+                    help="also write the per-step trajectory here (.csv, or .parquet with pyarrow)")
+    pl.add_argument("--from-csv", default=None, metavar="FILE",
+                    help="draw a trajectory written by --csv instead of running")
+    pl.add_argument("--title", default=None, help="title of the picture (default: controller, scenario, event)")
+    pl.add_argument("--dpi", type=int, default=90, help="resolution of the PNG (default 90)")
+    _add_common(pl)
+    pl.set_defaults(func=Command("plot"))
+
+    d = sub.add_parser("data", help="build, describe or list event catalogues")
     dsub = d.add_subparsers(dest="data_cmd", required=True, metavar="ACTION")
     b = dsub.add_parser("build", help="rebuild the shipped catalogue from the dev sources in ../shared")
     b.add_argument("--shared", default=str(DEFAULT_SHARED), help="folder holding data/ngsim/ (default ../shared)")
@@ -191,6 +215,17 @@ def build_parser() -> argparse.ArgumentParser:
     i = dsub.add_parser("info", help="describe a catalogue or data file")
     i.add_argument("--data", default=None, metavar="PATH", help="catalogue folder or data file (default shipped)")
     i.set_defaults(func=Command("data"))
+    ev = dsub.add_parser("events", help="list the events (id, source, split, duration, speeds), with filters",
+                         description="One row per event: id, source (the NGSIM reconstruction it comes from), "
+                                     "split, duration [s], samples, travel [m] and the leader's mean/min/max "
+                                     "speed [m/s].")
+    ev.add_argument("--data", default=None, metavar="PATH", help="catalogue folder or data file (default shipped)")
+    ev.add_argument("--split", default="all", help="train, test or all (default)")
+    ev.add_argument("--min-duration", type=float, default=None, metavar="S", help="only events of at least S s")
+    ev.add_argument("--source", default=None, metavar="NAME", help="only events of this source (comma list)")
+    ev.add_argument("--format", choices=("table", "csv"), default="table", help="stdout as a table or as CSV")
+    ev.add_argument("--csv", default=None, metavar="FILE", help="also write the list to this CSV file")
+    ev.set_defaults(func=Command("data"))
 
     t = sub.add_parser("train", help="train the TD3 policy on the train split (3 followers)",
                        description="Shared-policy TD3 on every AV of 3-follower platoons over the train split; "
