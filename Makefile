@@ -82,6 +82,7 @@ evaluate: $(if $(filter ray,$(BACKEND)),$(VENV)/.extras,$(STAMP))
 # Rebuild the SUMO network from its sources (tests check the committed one is what this produces).
 net: $(STAMP)
 	cd sumo_net && ../$(VENV)/bin/netconvert -c netconvert.netccfg
+	cd sumo_net && ../$(PY) make_roads.py && ../$(VENV)/bin/netconvert -c roads.netccfg
 
 # Rebuild the shipped catalogue from the dev sources in ../shared (not needed to run anything).
 data: $(STAMP)

@@ -231,6 +231,24 @@ def test_netconvert_rebuilds_the_committed_network(tmp_path: Path):
         (SUMO_NET_DIR / "road.net.xml").read_text())
 
 
+def test_the_batch_network_is_rebuilt_from_its_generator(tmp_path: Path):
+    """make_roads.py writes the committed sources; netconvert turns them into the committed roads.net.xml."""
+    import runpy
+
+    runpy.run_path(str(SUMO_NET_DIR / "make_roads.py"))["write"](tmp_path)
+    for f in ("roads.nod.xml", "roads.edg.xml", "roads.rou.xml"):
+        assert (tmp_path / f).read_text() == (SUMO_NET_DIR / f).read_text(), f
+    shutil.copy(SUMO_NET_DIR / "roads.netccfg", tmp_path / "roads.netccfg")
+    from akhcfs_sumo.sim.cosim import road_length, sumo_binary
+
+    netconvert = str(Path(sumo_binary(False)).with_name("netconvert"))
+    subprocess.run([netconvert, "-c", "roads.netccfg"], cwd=tmp_path, check=True, capture_output=True)
+    built = (tmp_path / "roads.net.xml").read_text()
+    assert _strip_header(built) == _strip_header((SUMO_NET_DIR / "roads.net.xml").read_text())
+    lengths = set(re.findall(r'<lane id="road\d+_0"[^>]*length="([0-9.]+)"', built))
+    assert lengths == {f"{road_length():.2f}"}  # every road is the single road's length
+
+
 def test_road_is_long_enough_for_every_shipped_event(catalogue, cfg):
     from akhcfs_sumo.sim.cosim import road_length
     from akhcfs_sumo.sim.run import check_fits

@@ -42,6 +42,7 @@ PKG = "akhcfs_sumo"
 REQUIRED = {  # what a run needs, under akhcfs_sumo/_resources/
     "sumo_net/road.net.xml", "sumo_net/routes.rou.xml", "sumo_net/vtypes.add.xml", "sumo_net/platoon.sumocfg",
     "sumo_net/gui-settings.xml", "sumo_net/road.nod.xml", "sumo_net/road.edg.xml", "sumo_net/netconvert.netccfg",
+    "sumo_net/roads.net.xml", "sumo_net/roads.rou.xml",
     "controllers/cacc.yaml", "controllers/td3.yaml", "controllers/akhcfs.yaml", "controllers/td3_policy.pt",
     "experiments/default.yaml",
     "data/catalogue/events.csv", "data/catalogue/leader.npz", "data/catalogue/split.csv",

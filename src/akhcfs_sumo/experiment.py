@@ -23,11 +23,13 @@ from akhcfs_sumo.data.events import Event
 from akhcfs_sumo.errors import UserError
 from akhcfs_sumo.io import atomic_write_json, atomic_write_text
 from akhcfs_sumo.provenance import code_version, now_iso, versions
+from akhcfs_sumo.sim.batch import DEFAULT_SLOTS
 from akhcfs_sumo.sweep.pool import Executor, Progress
 from akhcfs_sumo.sweep.results import RecordStore, experiment_table
 from akhcfs_sumo.sweep.runner import run_tasks
 from akhcfs_sumo.sweep.summary import experiment_summary_markdown
 from akhcfs_sumo.sweep.tasks import plan_sweep
+from akhcfs_sumo.sweep.worker import WorkerSettings
 
 
 @dataclass(frozen=True)
@@ -45,15 +47,19 @@ class ExperimentSpec:
 
 
 def run_experiment(spec: ExperimentSpec, cfg: Config, controller_options: dict[str, Any] | None = None,
-                   progress: bool = True) -> pd.DataFrame:
-    """Run every (scenario, event) of ``spec``; resume from finished runs; write the results. Returns the table."""
+                   progress: bool = True, batch_slots: int = DEFAULT_SLOTS) -> pd.DataFrame:
+    """Run every (scenario, event) of ``spec``; resume from finished runs; write the results. Returns the table.
+
+    ``batch_slots`` runs are stepped together in one SUMO simulation (1: each alone; the results are the same).
+    """
     name = spec.controller.strip().lower()
     plan = plan_sweep([name], spec.scenarios, spec.events, [spec.seed], cfg_for=lambda _c: cfg,
                       controller_options={name: dict(controller_options or {})}, trace_events=())
     store = RecordStore(spec.out_dir)
     store.prepare(("runs",))
-    n_resumed = run_tasks(plan.tasks, store, Executor("inline"), Progress(),
-                          desc=f"{spec.controller} {','.join(spec.scenarios)}", progress=progress)
+    executor = Executor("inline", settings=WorkerSettings(batch_slots=batch_slots))
+    n_resumed = run_tasks(plan.tasks, store, executor, Progress(), desc=f"{spec.controller} {','.join(spec.scenarios)}",
+                          progress=progress)
     df = experiment_table(store, plan.tasks)
     atomic_write_text(spec.out_dir / "results.csv", df.to_csv(index=False, float_format="%.6g"))
     record = {

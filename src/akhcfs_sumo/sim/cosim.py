@@ -33,7 +33,7 @@ _started = False
 _gui_started = False
 
 
-def _libsumo() -> Any:
+def libsumo_module() -> Any:
     """Import libsumo lazily, with a clear error if it is missing."""
     global _ls
     if _ls is None:
@@ -55,7 +55,7 @@ def net_files(net_dir: Path | None = None) -> dict[str, Path]:
     """The network, route and vehicle-type files of ``sumo_net/``; SumoError if any is missing."""
     d = Path(net_dir or SUMO_NET_DIR)
     files = {"net": d / "road.net.xml", "routes": d / "routes.rou.xml", "vtypes": d / "vtypes.add.xml",
-             "gui": d / "gui-settings.xml"}
+             "gui": d / "gui-settings.xml", "roads_net": d / "roads.net.xml", "roads_routes": d / "roads.rou.xml"}
     for name, p in files.items():
         if not p.is_file():
             raise SumoError(f"SUMO {name} file {p} is missing (set AKHCFS_SUMO_NET or restore sumo_net/)")
@@ -90,13 +90,18 @@ def sumo_binary(gui: bool) -> str:
     return found
 
 
-def sumo_args(gui: bool = False, cfg: Config | None = None, extra: list[str] | None = None) -> list[str]:
-    """Command line of the co-simulation's SUMO (the same options as ``sumo_net/platoon.sumocfg``)."""
+def sumo_args(gui: bool = False, cfg: Config | None = None, extra: list[str] | None = None,
+              batch: bool = False) -> list[str]:
+    """Command line of the co-simulation's SUMO (the same options as ``sumo_net/platoon.sumocfg``).
+
+    ``batch`` loads the batch network (``roads.net.xml``: 64 copies of the road) instead of the single road.
+    """
     cfg = cfg or Config()
     f = net_files()
+    net, routes = (f["roads_net"], f["roads_routes"]) if batch else (f["net"], f["routes"])
     args = [
         "sumo-gui" if gui and sumo_binary(gui) else "sumo",
-        "-n", str(f["net"]), "-r", str(f["routes"]), "-a", str(f["vtypes"]),
+        "-n", str(net), "-r", str(routes), "-a", str(f["vtypes"]),
         "--step-length", repr(cfg.sim.dt),
         "--collision.action", "warn", "--collision.mingap-factor", "0", "--collision.check-junctions", "false",
         "--step-method.ballistic", "false", "--seed", "23423",
@@ -106,6 +111,77 @@ def sumo_args(gui: bool = False, cfg: Config | None = None, extra: list[str] | N
         args += ["--gui-settings-file", str(f["gui"]), "--start", "true", "--quit-on-end", "true",
                  "--window-size", "1200,500"]
     return args + list(extra or [])
+
+
+def start_simulation(ls: Any, args: list[str], gui: bool, cfg: Config) -> None:
+    """Start the process's one libsumo simulation with ``args``, or ``load`` it again when one is running.
+
+    A running simulation of the same kind (sumo or sumo-gui) is reloaded (a second ``start`` would silently
+    replace it); switching kinds closes and starts. The config's vehicle parameters are then written into SUMO.
+    """
+    global _started, _gui_started
+    try:
+        if _started and _gui_started == gui:
+            ls.load(args[1:])
+        else:
+            if _started:
+                ls.close()
+            if gui and not os.environ.get("DISPLAY"):
+                raise SumoError("sumo-gui needs a display: set DISPLAY or run under Xvfb (xvfb-run)")
+            ls.start(args)
+            _started, _gui_started = True, gui
+        if gui:
+            _wait_for_gui_load(ls)
+    except SumoError:
+        raise
+    except Exception as exc:
+        _started = False
+        raise SumoError(f"SUMO failed to start: {exc}") from None
+    apply_types(ls, cfg)
+
+
+def close_simulation(ls: Any) -> None:
+    """Close the process's libsumo simulation if one is running (the next start begins a new one)."""
+    global _started
+    if _started:
+        try:
+            ls.close()
+        finally:
+            _started = False
+
+
+def _wait_for_gui_load(ls: Any, timeout_s: float = 60.0) -> None:
+    """sumo-gui loads the network and routes in a thread: wait until they are there."""
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        try:
+            if ls.lane.getIDCount() > 0 and ROUTE_ID in ls.route.getIDList():
+                return
+        except Exception:  # not constructed yet
+            pass
+        time.sleep(0.05)
+    raise SumoError(f"sumo-gui did not finish loading the network within {timeout_s:.0f} s")
+
+
+def apply_types(ls: Any, cfg: Config) -> None:
+    """Write the config's vehicle parameters into SUMO's vTypes (so config overrides reach SUMO)."""
+    vt, c = ls.vehicletype, cfg
+    for t in ("leader", "human", "av"):
+        vt.setLength(t, c.vehicle.length)
+    vt.setAccel("human", c.idm.accel)
+    vt.setDecel("human", c.idm.decel)
+    vt.setEmergencyDecel("human", c.idm.emergency_decel)
+    vt.setMinGap("human", c.idm.min_gap)
+    vt.setTau("human", c.idm.tau)
+    vt.setMaxSpeed("human", c.idm.v_desired)
+
+
+def check_sumo_config(cfg: Config) -> None:
+    """ConfigError for settings SUMO cannot follow (a sub-stepping step length, an IDM exponent other than 4)."""
+    idm_params(cfg)  # refuses a step length SUMO's IDM would integrate in sub-steps
+    if cfg.idm.delta != 4.0:
+        raise ConfigError("config key 'idm.delta': SUMO's IDM exponent is set in sumo_net/vtypes.add.xml "
+                          "(delta=4); change it there and in the config together")
 
 
 class SumoPlatoon:
@@ -126,59 +202,11 @@ class SumoPlatoon:
         self.extra_args = list(extra_args or [])
         self.ids: list[str] = []
         self._av_ids: list[tuple[int, str]] = []
-        self.ls = _libsumo()
-        idm_params(cfg)  # refuses a step length SUMO's IDM would integrate in sub-steps
-        if cfg.idm.delta != 4.0:
-            raise ConfigError("config key 'idm.delta': SUMO's IDM exponent is set in sumo_net/vtypes.add.xml "
-                              "(delta=4); change it there and in the config together")
+        self.ls = libsumo_module()
+        check_sumo_config(cfg)
 
     def _start(self) -> None:
-        global _started, _gui_started
-        args = sumo_args(self.gui, self.cfg, self.extra_args)
-        ls = self.ls
-        try:
-            if _started and _gui_started == self.gui:
-                ls.load(args[1:])
-            else:
-                if _started:
-                    ls.close()
-                if self.gui and not os.environ.get("DISPLAY"):
-                    raise SumoError("sumo-gui needs a display: set DISPLAY or run under Xvfb (xvfb-run)")
-                ls.start(args)
-                _started, _gui_started = True, self.gui
-            if self.gui:
-                self._wait_for_gui_load()
-        except SumoError:
-            raise
-        except Exception as exc:
-            _started = False
-            raise SumoError(f"SUMO failed to start: {exc}") from None
-        self._apply_types()
-
-    def _wait_for_gui_load(self, timeout_s: float = 60.0) -> None:
-        """sumo-gui loads the network and routes in a thread: wait until they are there."""
-        ls = self.ls
-        t_end = time.monotonic() + timeout_s
-        while time.monotonic() < t_end:
-            try:
-                if ls.lane.getIDCount() > 0 and ROUTE_ID in ls.route.getIDList():
-                    return
-            except Exception:  # not constructed yet
-                pass
-            time.sleep(0.05)
-        raise SumoError(f"sumo-gui did not finish loading the network within {timeout_s:.0f} s")
-
-    def _apply_types(self) -> None:
-        """Write the config's vehicle parameters into SUMO's vTypes (so config overrides reach SUMO)."""
-        vt, c = self.ls.vehicletype, self.cfg
-        for t in ("leader", "human", "av"):
-            vt.setLength(t, c.vehicle.length)
-        vt.setAccel("human", c.idm.accel)
-        vt.setDecel("human", c.idm.decel)
-        vt.setEmergencyDecel("human", c.idm.emergency_decel)
-        vt.setMinGap("human", c.idm.min_gap)
-        vt.setTau("human", c.idm.tau)
-        vt.setMaxSpeed("human", c.idm.v_desired)
+        start_simulation(self.ls, sumo_args(self.gui, self.cfg, self.extra_args), self.gui, self.cfg)
 
     def reset(self, state: PlatoonState, scenario: str, sumo_models: bool = False) -> None:
         """Start SUMO and insert the platoon exactly at ``state`` (positions, speeds).
@@ -291,9 +319,4 @@ class SumoPlatoon:
 
     def close(self) -> None:
         """Close SUMO (the next reset starts it again)."""
-        global _started
-        if _started:
-            try:
-                self.ls.close()
-            finally:
-                _started = False
+        close_simulation(self.ls)

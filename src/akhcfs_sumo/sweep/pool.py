@@ -24,10 +24,39 @@ from typing import Any
 
 from akhcfs_sumo.sweep.records import base_record, one_line
 from akhcfs_sumo.sweep.tasks import SweepError, Task
-from akhcfs_sumo.sweep.worker import WorkerSettings, close_backends, execute_task, init_worker, run_in_process
+from akhcfs_sumo.sweep.worker import (
+    WorkerSettings,
+    batchable,
+    close_backends,
+    execute_chunk,
+    init_worker,
+    run_chunk_in_process,
+)
 
 BACKENDS = ("process", "ray")
 """Supported execution backends of a pool."""
+
+
+def make_chunks(tasks: Sequence[Task], slots: int, workers: int, solo: set[str] | None = None) -> list[list[Task]]:
+    """Split tasks into the units a worker runs at once: batches of one controller configuration, or single tasks.
+
+    Runs of the same controller, options and configuration go together in chunks of up to ``4 * slots`` (fewer when
+    there are few tasks per worker, so the workers stay evenly loaded); companion windows, the tasks in ``solo``
+    (those whose worker died under them once) and everything when ``slots <= 1`` run one per chunk.
+    """
+    solo = solo or set()
+    groups: dict[tuple[Any, ...], list[Task]] = {}
+    chunks: list[list[Task]] = []
+    for t in tasks:
+        if slots <= 1 or not batchable(t) or t.key in solo:
+            chunks.append([t])
+        else:
+            groups.setdefault((t.controller, t.controller_options, t.config_hash), []).append(t)
+    n_batch = sum(len(g) for g in groups.values())
+    size = max(1, min(4 * slots, -(-n_batch // (4 * max(workers, 1)))))
+    for g in groups.values():
+        chunks += [g[i:i + size] for i in range(0, len(g), size)]
+    return chunks
 
 
 
@@ -197,6 +226,7 @@ def run_pool(tasks: Sequence[Task], *, backend: str, workers: int, settings: Wor
     """
     pending: dict[str, Task] = {t.key: t for t in tasks}
     attempts: Counter[str] = Counter()
+    solo: set[str] = set()
     barren = 0
     inflight = Path(settings.inflight_dir) if settings.inflight_dir else None
     while pending:
@@ -210,28 +240,29 @@ def run_pool(tasks: Sequence[Task], *, backend: str, workers: int, settings: Wor
         progress = 0
         seen: dict[int, Any] = {}
         try:
-            batch = list(pending.values())
-            it = pool.imap_unordered(execute_task, batch, chunksize=1)
+            chunks = make_chunks(list(pending.values()), settings.batch_slots, workers, solo)
+            it = pool.imap_unordered(execute_chunk, chunks, chunksize=1)
             got = 0
             last_check = time.monotonic()
-            while got < len(batch):
+            while got < len(chunks):
                 try:
-                    rec = it.next(timeout=poll_s)
+                    recs = it.next(timeout=poll_s)
                 except StopIteration:
                     break
                 except (mp.TimeoutError, TimeoutError):
-                    rec = None
-                if rec is not None:
+                    recs = None
+                if recs is not None:
                     got += 1
-                    if isinstance(rec, BaseException) or not isinstance(rec, dict):  # Ray: a lost task
-                        crashed.append(f"worker error: {one_line(rec, 200)}")
+                    if isinstance(recs, BaseException) or not isinstance(recs, list):  # Ray: a lost task
+                        crashed.append(f"worker error: {one_line(recs, 200)}")
                         time.sleep(0.2)  # let the dead process be reaped before looking at the notes
-                        lost |= set(_dead_inflight(inflight).values())
+                        lost |= _keys(_dead_inflight(inflight))
                         break
-                    if rec.get("key") in pending:
-                        pending.pop(rec["key"])
-                        progress += 1
-                        on_record(rec)
+                    for rec in recs:
+                        if rec.get("key") in pending:
+                            pending.pop(rec["key"])
+                            progress += 1
+                            on_record(rec)
                     if time.monotonic() - last_check < 5.0:
                         continue
                 last_check = time.monotonic()
@@ -240,7 +271,7 @@ def run_pool(tasks: Sequence[Task], *, backend: str, workers: int, settings: Wor
                 if dead_codes or dead_keys:
                     crashed += [f"worker {pid} exited with code {code}" for pid, code in dead_codes]
                     crashed += [f"worker {pid} died" for pid in dead_keys if pid not in dict(dead_codes)]
-                    lost |= set(dead_keys.values())
+                    lost |= _keys(dead_keys)
                     break
         finally:
             try:
@@ -254,6 +285,7 @@ def run_pool(tasks: Sequence[Task], *, backend: str, workers: int, settings: Wor
                 break
             barren += 1  # the iterator ended without every result and without a crash: try again
         lost &= set(pending)
+        solo |= lost  # run alone from now on: a batch that dies does not take its neighbours down again
         for k in sorted(lost):
             attempts[k] += 1
             if attempts[k] >= max_attempts:
@@ -271,14 +303,21 @@ def run_pool(tasks: Sequence[Task], *, backend: str, workers: int, settings: Wor
                              "nothing recorded as failed (a pool started from an unguarded __main__? out of memory?)")
 
 
-def run_inline(tasks: Sequence[Task], on_record: Callable[[dict[str, Any]], None]) -> None:
-    """Run ``tasks`` one after the other in this process; the first failing run raises (nothing is recorded for it).
+def _keys(notes: dict[int, str]) -> set[str]:
+    """The task keys of in-flight notes (a note lists its chunk's keys, one per line)."""
+    return {k for text in notes.values() for k in text.splitlines() if k}
 
-    The process's SUMO simulation is closed at the end, as after a run of the pool.
+
+def run_inline(tasks: Sequence[Task], on_record: Callable[[dict[str, Any]], None], slots: int = 1) -> None:
+    """Run ``tasks`` in this process (batched ``slots`` at a time); the first failing run raises.
+
+    Nothing is recorded for a failing run. The process's SUMO simulation is closed at the end, as after a run of
+    the pool.
     """
     try:
-        for t in tasks:
-            on_record(run_in_process(t))
+        for chunk in make_chunks(tasks, slots, 1):
+            for rec in run_chunk_in_process(chunk, slots):
+                on_record(rec)
     finally:
         close_backends()
 
@@ -301,7 +340,7 @@ class Executor:
     def run(self, tasks: Sequence[Task], on_record: Callable[[dict[str, Any]], None]) -> None:
         """Run ``tasks``, passing every finished task's record to ``on_record``."""
         if self.backend == "inline":
-            run_inline(tasks, on_record)
+            run_inline(tasks, on_record, self.settings.batch_slots)
             return
         if self.backend == "ray" and self.ray_ctx is None:
             self.ray_ctx = RayContext(self.workers)

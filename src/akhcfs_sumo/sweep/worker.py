@@ -35,8 +35,9 @@ from akhcfs_sumo.config import Config, config_hash
 from akhcfs_sumo.controllers import make_controller
 from akhcfs_sumo.provenance import code_version
 from akhcfs_sumo.sim.backend import Backend, make_backend
+from akhcfs_sumo.sim.batch import DEFAULT_SLOTS, Job, run_batch
 from akhcfs_sumo.sim.cosim import road_length
-from akhcfs_sumo.sim.run import run_event
+from akhcfs_sumo.sim.run import RunResult, run_event
 from akhcfs_sumo.sweep.records import base_record, one_line, run_record, trace_window
 from akhcfs_sumo.sweep.tasks import Task, import_plugins
 
@@ -55,6 +56,8 @@ class WorkerSettings:
     """torch threads in every worker (``OMP_NUM_THREADS`` and friends; ``torch.set_num_threads`` if it is loaded)"""
     ignore_sigint: bool = True
     """ignore Ctrl-C in the worker (the parent handles it and terminates the pool)"""
+    batch_slots: int = DEFAULT_SLOTS
+    """runs stepped together in one SUMO simulation (:mod:`akhcfs_sumo.sim.batch`); 1 runs each task alone"""
 
 
 _WORKER: dict[str, Any] = {"init": False, "tasks": 0, "backends": {}, "code_version": None}
@@ -159,20 +162,35 @@ def close_backends() -> None:
     cache.clear()
 
 
-def _compute(task: Task) -> tuple[dict[str, Any], float]:
-    """The run itself and everything computed from its trace: (the record, the run's wall time [s])."""
-    cfg, ev = task.cfg, task.event
+def _controller(task: Task) -> Any:
+    """A fresh controller of the task, with the global generators seeded for the run first."""
     seed = task_rng_seed(task)
     seed_globals(seed)
-    controller = make_controller(task.controller, cfg, **dict(task.controller_options))
+    controller = make_controller(task.controller, task.cfg, **dict(task.controller_options))
     seed_torch(seed)  # the controller may have loaded torch just now (reading its policy file)
-    backend = _backend_for(cfg)
+    return controller
+
+
+def _max_steps(task: Task) -> int | None:
+    """The task's step limit (a window task stops at its window's end)."""
     max_steps = task.max_steps
     if task.mode == "window" and task.window is not None:
         max_steps = int(task.window["end"]) if max_steps is None else min(max_steps, int(task.window["end"]))
-    res = run_event(ev, task.scenario, controller, cfg, seed=task.seed, backend=backend, road=road_length(),
-                    max_steps=max_steps)
-    tr = res.trace
+    return max_steps
+
+
+def _compute(task: Task) -> tuple[dict[str, Any], float]:
+    """The run itself and everything computed from its trace: (the record, the run's wall time [s])."""
+    controller = _controller(task)
+    backend = _backend_for(task.cfg)
+    res = run_event(task.event, task.scenario, controller, task.cfg, seed=task.seed, backend=backend,
+                    road=road_length(), max_steps=_max_steps(task))
+    return _record_of(task, res), res.wall_s
+
+
+def _record_of(task: Task, res: RunResult) -> dict[str, Any]:
+    """A finished run's record (FloatingPointError if its trace holds a non-finite value)."""
+    tr, ev, cfg = res.trace, task.event, task.cfg
     for name in ("x", "v", "a"):
         arr = getattr(tr, name)
         bad = ~np.isfinite(arr)
@@ -185,11 +203,20 @@ def _compute(task: Task) -> tuple[dict[str, Any], float]:
         rec["window"] = trace_window(tr, int(w["start"]), int(w["end"]), list(w["vehicles"]), task.scenario)
         rec["window"]["of"] = w.get("of", "")
         rec["run"] = {"steps": res.steps, "collision": res.collision, "collision_step": res.collision_step}
-        return rec, res.wall_s
+        return rec
     rec.update(run_record(res, ev, cfg, stress=task.stress, keep_trace=task.keep_trace))
     if res.extras.get("decisions"):  # AK-HCFS decision trace (controller option trace_decisions)
         rec["decisions"] = list(res.extras["decisions"])
-    return rec, res.wall_s
+    return rec
+
+
+def _failed(task: Task, exc: BaseException) -> dict[str, Any]:
+    """The ``failed`` record of a task whose run raised ``exc``."""
+    tb = traceback.format_exception(type(exc), exc, exc.__traceback__, limit=8)
+    lines = "".join(tb).strip().splitlines()
+    rec = base_record(task)
+    rec.update({"status": "failed", "reason": one_line(f"{type(exc).__name__}: {exc}"), "traceback": lines[-12:]})
+    return rec
 
 
 def _run(task: Task, catch: bool) -> dict[str, Any]:
@@ -203,19 +230,102 @@ def _run(task: Task, catch: bool) -> dict[str, Any]:
     except Exception as exc:  # a failing run is recorded, the sweep goes on
         if not catch:
             raise
-        tb = traceback.format_exc(limit=8).strip().splitlines()
-        rec = base_record(task)
-        rec.update({"status": "failed", "reason": one_line(f"{type(exc).__name__}: {exc}"), "traceback": tb[-12:]})
+        rec = _failed(task, exc)
+    _add_info(rec, time.perf_counter() - t0, run_wall)
+    return rec
+
+
+def _add_info(rec: dict[str, Any], wall_s: float, run_wall: float | None) -> None:
+    """The record's ``info``: wall times, worker process, its memory and task count, the code version."""
     rss, peak = _rss_mb()
     if _WORKER["code_version"] is None:
         _WORKER["code_version"] = code_version()
-    rec["info"] = {"wall_s": round(time.perf_counter() - t0, 6), "worker_pid": os.getpid(),
+    rec["info"] = {"wall_s": round(wall_s, 6), "worker_pid": os.getpid(),
                    "host": os.uname().nodename, "rss_mb": round(rss, 2), "maxrss_mb": round(peak, 2),
                    "worker_tasks": _WORKER["tasks"], "code_version": _WORKER["code_version"],
                    "finished_unix": round(time.time(), 3)}
     if run_wall is not None:
         rec["info"]["run_wall_s"] = run_wall  # the run alone (``run_event``), without controller set-up
-    return rec
+
+
+def batchable(task: Task) -> bool:
+    """Whether a task can run in a batch (a run; companion windows run alone)."""
+    return task.mode == "run"
+
+
+def _run_batch(tasks: list[Task], slots: int, catch: bool) -> list[dict[str, Any]]:
+    """Records of ``tasks`` (one controller configuration) run ``slots`` at a time in one SUMO simulation.
+
+    A run that fails on its own (its set-up, a non-finite trace) gets its ``failed`` record and the batch goes
+    on; if the batch itself fails (SUMO, a controller raising mid-step), the tasks it had not finished run again
+    one by one, each recording its own outcome.
+    """
+    close_backends()  # the batch network replaces the single road in this process's simulation
+    out: list[dict[str, Any]] = []
+    finished: set[str] = set()
+    n_steps = sum(t.event.n_samples for t in tasks)
+    t_start = time.perf_counter()
+    errors: list[tuple[Task, BaseException]] = []
+
+    def on_error(job: Job, exc: BaseException) -> None:
+        if not catch:
+            raise exc
+        errors.append((job.tag, exc))
+
+    jobs = [Job(t.event, t.scenario, t.seed, t.max_steps, t) for t in tasks]
+    try:
+        for job, res in run_batch(jobs, lambda j: _controller(j.tag), tasks[0].cfg, slots=slots, emissions=True,
+                                  on_error=on_error):
+            task = job.tag
+            _WORKER["tasks"] += 1
+            try:
+                rec = _record_of(task, res)
+                rec["status"] = "ok"
+            except Exception as exc:
+                if not catch:
+                    raise
+                rec = _failed(task, exc)
+            share = (time.perf_counter() - t_start) * task.event.n_samples / max(n_steps, 1)
+            _add_info(rec, share, res.wall_s)
+            rec["info"]["batch_slots"] = slots
+            out.append(rec)
+            finished.add(task.key)
+        for task, err in errors:
+            _WORKER["tasks"] += 1
+            rec = _failed(task, err)
+            _add_info(rec, 0.0, None)
+            out.append(rec)
+            finished.add(task.key)
+    except Exception:
+        if not catch:
+            raise
+        out += [_run(t, catch) for t in tasks if t.key not in finished]
+    finally:
+        close_backends()
+    return out
+
+
+def execute_chunk(tasks: list[Task]) -> list[dict[str, Any]]:
+    """Run a chunk of tasks in this process (batched where they can be) and return their records; never raises.
+
+    What the pools map over: the tasks of a chunk share one controller configuration (the sweep groups them).
+    """
+    settings = _WORKER.get("settings")
+    if not _WORKER["init"]:  # called in-process (not as a pool worker): leave Ctrl-C alone
+        init_worker(settings or WorkerSettings(ignore_sigint=False))
+        settings = _WORKER.get("settings")
+    slots = settings.batch_slots if settings is not None else DEFAULT_SLOTS
+    _note_inflight(settings, "\n".join(t.key for t in tasks))
+    if slots > 1 and len(tasks) > 1 and all(batchable(t) for t in tasks):
+        return _run_batch(tasks, slots, catch=True)
+    return [_run(t, catch=True) for t in tasks]
+
+
+def run_chunk_in_process(tasks: list[Task], slots: int = DEFAULT_SLOTS) -> list[dict[str, Any]]:
+    """Run a chunk in the calling process, errors raising (``akhcfs experiment``); batched where it can be."""
+    if slots > 1 and len(tasks) > 1 and all(batchable(t) for t in tasks):
+        return _run_batch(tasks, slots, catch=False)
+    return [_run(t, catch=False) for t in tasks]
 
 
 def execute_task(task: Task) -> dict[str, Any]:

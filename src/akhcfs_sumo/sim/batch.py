@@ -1,0 +1,309 @@
+"""Many platoons in one SUMO simulation: B independent roads, one run per road, one ``simulationStep`` for all.
+
+The batch network (``sumo_net/roads.net.xml``) holds 64 copies of the co-simulation's road; vehicles on different
+roads never interact, so each road runs its platoon exactly as the single-road simulation does (same
+insertion, same speed modes, same IDM, same read-back). :func:`run_batch` keeps up to ``slots`` runs going: it
+inserts a run's platoon on a free road, steps every road together (the AV commands of all of them decided in one
+call, :mod:`akhcfs_sumo.controllers.batched`), and when a run ends (event over, step limit, collision) removes
+its vehicles and puts the next run on that road. Every run's :class:`~akhcfs_sumo.sim.run.RunResult` is the same,
+bit for bit, as :func:`~akhcfs_sumo.sim.run.run_event` gives alone (``tests/test_batch.py``).
+
+State is read with one libsumo call per vehicle and value: measured here, libsumo's subscriptions
+(``getAllSubscriptionResults``) and lane context subscriptions cost more per value than the direct getters,
+because they build Python dictionaries (benchmarks/RESULTS.md).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from akhcfs_sumo.config import Config
+from akhcfs_sumo.controllers.base import Controller
+from akhcfs_sumo.controllers.batched import BatchDecider, decider_for
+from akhcfs_sumo.data.events import Event
+from akhcfs_sumo.errors import ConfigError, SumoError
+from akhcfs_sumo.jit import Kernel
+from akhcfs_sumo.sim.batch_state import BatchArrays, finish_step, new_batch_arrays, prepare_step
+from akhcfs_sumo.sim.cosim import (
+    TYPE_OF,
+    check_sumo_config,
+    libsumo_module,
+    road_length,
+    start_simulation,
+    sumo_args,
+    vehicle_ids,
+)
+from akhcfs_sumo.sim.run import RunResult, Trace, check_fits, head_start_position
+from akhcfs_sumo.vehicles.lag import lag_params
+from akhcfs_sumo.vehicles.platoon import initial_state
+
+MAX_SLOTS = 64
+"""roads in the batch network"""
+DEFAULT_SLOTS = 32
+"""runs stepped together by default (``make bench`` measures the choice: benchmarks/RESULTS.md)"""
+
+
+@dataclass
+class Job:
+    """One run of a batch: an event in a scenario with a seed; ``tag`` is the caller's (e.g. the sweep task)."""
+
+    event: Event
+    scenario: str
+    seed: int = 0
+    max_steps: int | None = None
+    tag: Any = None
+
+
+@dataclass
+class _Slot:
+    """What the driver keeps per road besides the arrays."""
+
+    job: Job
+    ids: list[str]
+    sumo_ids: list[str]
+    controller: Controller
+    n_steps: int
+    t0: float
+
+
+class _Roads:
+    """The batch network in the process's one libsumo simulation: platoons in, removed, stepped, read back."""
+
+    def __init__(self, cfg: Config, emissions: bool) -> None:
+        self.cfg, self.emissions = cfg, emissions
+        self.ls = libsumo_module()
+        check_sumo_config(cfg)
+        start_simulation(self.ls, sumo_args(False, cfg, batch=True), False, cfg)
+        self.serial = 0
+        lib = self.ls
+        self.setspeed, self.pos, self.spd = lib.vehicle.setSpeed, lib.vehicle.getLanePosition, lib.vehicle.getSpeed
+        self.fuel, self.co2 = lib.vehicle.getFuelConsumption, lib.vehicle.getCO2Emission
+        self.step = lib.simulationStep
+        self.ncol = lib.simulation.getCollidingVehiclesNumber
+        try:  # the SWIG functions themselves: one Python frame less per call
+            from libsumo import _libsumo as raw
+
+            self.setspeed, self.pos, self.spd = raw.vehicle_setSpeed, raw.vehicle_getLanePosition, raw.vehicle_getSpeed
+            self.fuel, self.co2 = raw.vehicle_getFuelConsumption, raw.vehicle_getCO2Emission
+        except (ImportError, AttributeError):
+            pass
+
+    def insert(self, road: int, scenario: str, x: list[float], v: list[float]) -> list[str]:
+        """Add a platoon on ``road`` at positions ``x``, speeds ``v``; returns its SUMO ids (unique per run)."""
+        self.serial += 1
+        names = vehicle_ids(scenario)
+        sids = [f"r{road}.{self.serial}.{n}" for n in names]
+        lib = self.ls
+        try:
+            for vid, kind, xi, vi in zip(sids, ["head", *scenario], x, v, strict=True):
+                lib.vehicle.add(vid, f"route{road}", typeID=TYPE_OF[kind], depart="now", departLane="0",
+                                departPos=repr(xi), departSpeed=repr(vi))
+                lib.vehicle.moveTo(vid, f"road{road}_0", xi)
+                if kind in ("head", "A"):
+                    lib.vehicle.setSpeedMode(vid, 0)
+        except Exception as exc:
+            raise SumoError(f"SUMO refused to insert the platoon: {exc}") from None
+        return sids
+
+    def remove(self, sids: list[str]) -> None:
+        """Take a platoon off its road (immediately: the road is free for the next run in the same step)."""
+        for vid in sids:
+            self.ls.vehicle.remove(vid)
+
+    def collisions(self) -> list[tuple[str, str]]:
+        """(collider, victim) SUMO ids of the collisions of the last step."""
+        return [(c.collider, c.victim) for c in self.ls.simulation.getCollisions()]
+
+    def emission_class(self) -> str:
+        """SUMO's emission class of the human type (recorded with the energy)."""
+        return str(self.ls.vehicletype.getEmissionClass("human"))
+
+
+def run_batch(jobs: Iterable[Job], make: Callable[[Job], Controller], cfg: Config, *, slots: int = DEFAULT_SLOTS,
+              emissions: bool = False, on_error: Callable[[Job, BaseException], None] | None = None
+              ) -> Iterator[tuple[Job, RunResult]]:
+    """Run ``jobs`` ``slots`` at a time on the batch network; yields ``(job, result)`` as each run ends.
+
+    Args:
+        jobs: the runs (all with the same configuration ``cfg`` and controller configuration).
+        make: builds the controller of a job (a fresh one per run, reset here as ``run_event`` does).
+        cfg: the runs' configuration.
+        slots: roads used at once (1..64).
+        emissions: accumulate SUMO's fuel and CO2 per vehicle (``extras["energy"]``, as the SUMO backend with
+            ``emissions=True``).
+        on_error: called with a job whose set-up failed (e.g. its platoon does not fit the road) instead of
+            raising; the batch goes on.
+
+    A collision ends its run as alone: SUMO's report (``--collision.action warn``) or a bumper gap at or below
+    ``sim.collision_gap``.
+    """
+    if not 1 <= slots <= MAX_SLOTS:
+        raise ConfigError(f"batch slots must be 1..{MAX_SLOTS}, got {slots}")
+    queue = list(jobs)
+    if not queue:
+        return
+    n_max = 1 + max(len(j.scenario) for j in queue)
+    t_max = max(j.event.n_samples - 1 for j in queue)
+    slots = min(slots, len(queue))
+    s = new_batch_arrays(slots, n_max, t_max)
+    roads = _Roads(cfg, emissions)
+    road = road_length()
+    lag, dt, length, gap_min = lag_params(cfg), cfg.sim.dt, cfg.vehicle.length, cfg.sim.collision_gap
+    prepare, finish = Kernel(prepare_step), Kernel(finish_step)
+    held: list[_Slot | None] = [None] * slots
+    decider: BatchDecider | None = None
+    owner: dict[str, tuple[int, int]] = {}
+    empty = np.zeros(0)
+    queue.reverse()
+
+    def fill(b: int) -> None:
+        nonlocal decider
+        while queue:
+            job = queue.pop()
+            try:
+                held[b] = _start(b, job)
+                return
+            except Exception as exc:
+                if on_error is None:
+                    raise
+                on_error(job, exc)
+        held[b] = None
+        s.active[b] = False
+
+    def _start(b: int, job: Job) -> _Slot:
+        nonlocal decider
+        ev, sc = job.event, job.scenario
+        n_f = len(sc)
+        check_fits(ev, n_f, cfg, road)
+        st = initial_state(float(ev.v[0]), head_start_position(ev, n_f, cfg), sc, cfg)
+        ctl = make(job)
+        if decider is None:
+            decider = decider_for(ctl, slots, n_max, length, dt)
+        rec_x = np.asarray(ev.x, dtype=float)
+        hv = ((rec_x[1:] - rec_x[:-1]) / dt).tolist()  # v_k = (x_{k+1} - x_k) / dt, as PlatoonRun
+        sids = roads.insert(b, sc, st.x, st.v)
+        n = len(sids)
+        x0 = [roads.pos(v) for v in sids]
+        v0 = [roads.spd(v) for v in sids]
+        s.x[b, :], s.v[b, :], s.a[b, :], s.u[b, :] = 0.0, 0.0, 0.0, math.nan
+        s.x[b, :n], s.v[b, :n] = x0, v0
+        s.is_av[b, :] = False
+        s.is_av[b, :n] = st.is_av
+        s.n_veh[b], s.k[b], s.n_head[b] = n, 0, len(hv)
+        s.end[b] = len(hv) if job.max_steps is None else min(job.max_steps, len(hv))
+        s.head_v[b, :len(hv)] = hv
+        s.n_nonfinite[b] = s.n_clipped[b] = s.gap_hit[b] = 0
+        s.fuel[b, :], s.co2[b, :] = 0.0, 0.0
+        s.tx[b, 0, :n], s.tv[b, 0, :n], s.ta[b, 0, :n] = x0, v0, 0.0
+        decider.start(b, ctl, sc, cfg, job.seed, hv)
+        for i, vid in enumerate(sids):
+            owner[vid] = (b, i)
+        s.active[b] = s.end[b] > 0
+        return _Slot(job, vehicle_ids(sc), sids, ctl, len(hv), time.perf_counter())
+
+    for b in range(slots):
+        fill(b)
+    layout: tuple[list[str], np.ndarray, np.ndarray, list[str]] | None = None
+    while any(h is not None for h in held):
+        done: list[tuple[int, int, str]] = []  # (slot, follower or 0, collision source or "")
+        for b in range(slots):  # runs with nothing to step (max_steps 0, empty event) end at once
+            if held[b] is not None and not s.active[b]:
+                done.append((b, 0, ""))
+        if s.active.any():
+            assert decider is not None
+            decider.decide(s)
+            prepare(s, lag)
+            if layout is None:
+                layout = _layout(s, held)
+            set_ids, set_b, set_i, read_ids = layout
+            deque(map(roads.setspeed, set_ids, s.v_next[set_b, set_i].tolist()), maxlen=0)
+            try:
+                roads.step()
+            except Exception as exc:
+                raise SumoError(f"SUMO failed in a batch step: {exc}") from None
+            n_read = len(read_ids)
+            xr = np.fromiter(map(roads.pos, read_ids), np.float64, n_read)
+            vr = np.fromiter(map(roads.spd, read_ids), np.float64, n_read)
+            if emissions:
+                fr = np.fromiter(map(roads.fuel, read_ids), np.float64, n_read)
+                cr = np.fromiter(map(roads.co2, read_ids), np.float64, n_read)
+            else:
+                fr = cr = empty
+            finish(s, xr, vr, fr, cr, emissions, dt, length, gap_min)
+            sumo_hit: dict[int, int | None] = {}
+            if roads.ncol() > 0:
+                for collider, victim in roads.collisions():
+                    for vid, is_collider in ((collider, True), (victim, False)):
+                        if vid in owner:
+                            b, i = owner[vid]
+                            if is_collider and sumo_hit.get(b) is None:
+                                sumo_hit[b] = i
+                            else:
+                                sumo_hit.setdefault(b, None)
+            for b in np.flatnonzero(s.active).tolist():
+                if s.gap_hit[b] > 0:
+                    done.append((b, int(s.gap_hit[b]), "gap"))
+                elif b in sumo_hit:
+                    done.append((b, sumo_hit[b] or 0, "sumo"))
+                elif s.k[b] >= s.end[b]:
+                    done.append((b, 0, ""))
+        for b, follower, source in done:
+            h = held[b]
+            assert h is not None and decider is not None
+            yield h.job, _result(s, b, h, follower, source, roads, decider, emissions)
+            roads.remove(h.sumo_ids)
+            for vid in h.sumo_ids:
+                owner.pop(vid, None)
+            s.active[b] = False
+            fill(b)
+            layout = None
+
+
+def _layout(s: BatchArrays, held: list[_Slot | None]) -> tuple[list[str], np.ndarray, np.ndarray, list[str]]:
+    """The flat order of one step's libsumo calls over the active slots.
+
+    The vehicles whose speed is set (the head and the AVs: ids, slot and vehicle indices into ``s.v_next``) and
+    the vehicles read back (all of them, in the order :func:`~akhcfs_sumo.sim.batch_state.finish_step` reads them).
+    """
+    set_ids: list[str] = []
+    set_b: list[int] = []
+    set_i: list[int] = []
+    read_ids: list[str] = []
+    for b in np.flatnonzero(s.active).tolist():
+        h = held[b]
+        assert h is not None
+        for i, vid in enumerate(h.sumo_ids):
+            if i == 0 or s.is_av[b, i]:
+                set_ids.append(vid)
+                set_b.append(b)
+                set_i.append(i)
+        read_ids.extend(h.sumo_ids)
+    return set_ids, np.array(set_b, dtype=np.int64), np.array(set_i, dtype=np.int64), read_ids
+
+
+def _result(s: BatchArrays, b: int, h: _Slot, follower: int, source: str, roads: _Roads, decider: BatchDecider,
+            emissions: bool) -> RunResult:
+    """The :class:`RunResult` of slot b's finished run (as ``run_event`` builds it)."""
+    n, k = int(s.n_veh[b]), int(s.k[b])
+    is_av = tuple(bool(f) for f in s.is_av[b, :n])
+    cfg = roads.cfg
+    trace = Trace(s.tx[b, :k + 1, :n].copy(), s.tv[b, :k + 1, :n].copy(), s.ta[b, :k + 1, :n].copy(),
+                  s.tu[b, :k, :n].copy() if k else np.zeros((0, n)), cfg.sim.dt, is_av, cfg.vehicle.length)
+    extras: dict[str, Any] = {}
+    if emissions:
+        extras["energy"] = {"fuel_mg": s.fuel[b, :n].tolist(), "co2_mg": s.co2[b, :n].tolist(),
+                            "emission_class": roads.emission_class()}
+    extras.update(decider.extras(b))
+    collision = bool(source)
+    pair = (h.ids[follower], h.ids[follower - 1]) if collision and follower else None
+    job = h.job
+    return RunResult(job.event.event_id, job.scenario, h.controller.name, job.seed, k, h.n_steps, collision,
+                     k if collision else -1, pair, source, int(s.n_nonfinite[b]), int(s.n_clipped[b]),
+                     time.perf_counter() - h.t0, trace, extras, (follower or None) if collision else None)

@@ -1,0 +1,154 @@
+"""The state of a batch of platoons as arrays, and the two compiled halves of one co-simulation step for all of them.
+
+Slot ``b`` of a batch holds one run (one platoon on its own SUMO road, :mod:`akhcfs_sumo.sim.batch`). A step of
+every active slot is :func:`prepare_step` (the AV commands through Eq. 7's bound and the lag of Eq. 22 into next
+speeds, the head's replayed speed) before SUMO's one ``simulationStep``, and :func:`finish_step` after it (SUMO's
+positions and speeds written back, the performed accelerations, the trace row, the bumper-gap collision check).
+Together they are :meth:`akhcfs_sumo.sim.run.PlatoonRun.step` and the trace keeping of
+:func:`~akhcfs_sumo.sim.run.run_event`, operation for operation, so a run gives the same bits batched and alone
+(``tests/test_batch.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from akhcfs_sumo.jit import formula
+from akhcfs_sumo.vehicles.lag import LagParams, lag_step
+from akhcfs_sumo.vehicles.platoon import bumper_gap
+
+
+class BatchArrays(NamedTuple):
+    """Per-slot state and trace of a batch (B slots, up to NV vehicles each, runs of up to T steps)."""
+
+    x: np.ndarray
+    """positions [m], (B, NV)"""
+    v: np.ndarray
+    """speeds [m/s], (B, NV)"""
+    a: np.ndarray
+    """performed accelerations (AVs: the lag state) [m/s^2], (B, NV)"""
+    is_av: np.ndarray
+    """AV flags, (B, NV) bool"""
+    n_veh: np.ndarray
+    """vehicles of the slot's platoon (head included), (B,) int64"""
+    k: np.ndarray
+    """the slot's step index, (B,) int64"""
+    end: np.ndarray
+    """the slot's last step (the event's steps or max_steps), (B,) int64"""
+    n_head: np.ndarray
+    """recorded head speeds of the slot's event, (B,) int64"""
+    active: np.ndarray
+    """slot holds a running run, (B,) bool"""
+    u: np.ndarray
+    """the AV commands of this step (NaN for other vehicles), (B, NV)"""
+    v_next: np.ndarray
+    """next speeds of the head and the AVs, (B, NV)"""
+    a_next: np.ndarray
+    """next lag states of the AVs, (B, NV)"""
+    head_v: np.ndarray
+    """the head's replayed next speeds ``(x_{k+1} - x_k) / dt``, (B, T)"""
+    n_nonfinite: np.ndarray
+    """non-finite commands so far, (B,) int64"""
+    n_clipped: np.ndarray
+    """commands outside +-a_bound so far, (B,) int64"""
+    gap_hit: np.ndarray
+    """follower index of this step's bumper-gap contact (0: none), (B,) int64"""
+    fuel: np.ndarray
+    """SUMO's fuel [mg] per vehicle since the run started, (B, NV)"""
+    co2: np.ndarray
+    """SUMO's CO2 [mg] per vehicle since the run started, (B, NV)"""
+    tx: np.ndarray
+    """trace of x, (B, T + 1, NV)"""
+    tv: np.ndarray
+    """trace of v, (B, T + 1, NV)"""
+    ta: np.ndarray
+    """trace of a, (B, T + 1, NV)"""
+    tu: np.ndarray
+    """trace of the commands, (B, T, NV)"""
+
+
+def new_batch_arrays(slots: int, n_vehicles: int, max_steps: int) -> BatchArrays:
+    """Zeroed :class:`BatchArrays` for ``slots`` runs of up to ``n_vehicles`` vehicles and ``max_steps`` steps."""
+    B, NV, T = slots, n_vehicles, max_steps
+
+    def f(*shape: int) -> np.ndarray:
+        return np.zeros(shape, dtype=np.float64)
+
+    def i() -> np.ndarray:
+        return np.zeros(B, dtype=np.int64)
+
+    return BatchArrays(f(B, NV), f(B, NV), f(B, NV), np.zeros((B, NV), dtype=np.bool_), i(), i(), i(), i(),
+                       np.zeros(B, dtype=np.bool_), np.full((B, NV), math.nan), f(B, NV), f(B, NV), f(B, T), i(),
+                       i(), i(), f(B, NV), f(B, NV), f(B, T + 1, NV), f(B, T + 1, NV), f(B, T + 1, NV), f(B, T, NV))
+
+
+@formula
+def prepare_step(s: BatchArrays, lag: LagParams) -> None:
+    """Before SUMO's step: every active slot's AV commands ``s.u`` bounded and lagged into ``s.v_next``.
+
+    As :meth:`~akhcfs_sumo.sim.run.PlatoonRun.step`: a command outside +-a_bound is counted (non-finite or
+    clipped), the lag of Eq. (22) gives the AV's next speed and lag state; the head's next speed is the
+    recording's ``head_v[k]``.
+    """
+    a_bound = lag.a_bound
+    for b in range(s.active.shape[0]):
+        if not s.active[b]:
+            continue
+        s.v_next[b, 0] = s.head_v[b, s.k[b]]
+        for i in range(1, s.n_veh[b]):
+            if s.is_av[b, i]:
+                u = s.u[b, i]
+                if not (-a_bound <= u <= a_bound):
+                    if u != u or u == math.inf or u == -math.inf:
+                        s.n_nonfinite[b] += 1
+                    else:
+                        s.n_clipped[b] += 1
+                vn, an = lag_step(s.v[b, i], s.a[b, i], u, lag)
+                s.v_next[b, i] = vn
+                s.a_next[b, i] = an
+
+
+@formula
+def finish_step(s: BatchArrays, xr: Any, vr: Any, fr: Any, cr: Any, emissions: bool, dt: float, length: float,
+                gap_min: float) -> None:
+    """After SUMO's step: SUMO's positions ``xr`` and speeds ``vr`` (active slots' vehicles in order) written back.
+
+    As the SUMO backend's read-back and :meth:`~akhcfs_sumo.sim.run.PlatoonRun.step`: the head's and the humans'
+    performed accelerations are ``(v_{k+1} - v_k) / dt``, the AVs' their new lag states; fuel and CO2 (``fr``,
+    ``cr``, mg/s over the step) accumulate; the step's trace row is written; ``gap_hit[b]`` is the first follower
+    whose bumper gap is at or below ``gap_min`` (0 if none).
+    """
+    j = 0
+    for b in range(s.active.shape[0]):
+        if not s.active[b]:
+            continue
+        n = s.n_veh[b]
+        for i in range(n):
+            vn = vr[j + i]
+            if not s.is_av[b, i]:
+                s.a[b, i] = (vn - s.v[b, i]) / dt
+            s.v[b, i] = vn
+            s.x[b, i] = xr[j + i]
+        if emissions:
+            for i in range(n):
+                s.fuel[b, i] += fr[j + i] * dt
+                s.co2[b, i] += cr[j + i] * dt
+        for i in range(1, n):
+            if s.is_av[b, i]:
+                s.a[b, i] = s.a_next[b, i]
+        s.k[b] += 1
+        k = s.k[b]
+        for i in range(n):
+            s.tx[b, k, i] = s.x[b, i]
+            s.tv[b, k, i] = s.v[b, i]
+            s.ta[b, k, i] = s.a[b, i]
+            s.tu[b, k - 1, i] = s.u[b, i]
+        s.gap_hit[b] = 0
+        for i in range(1, n):
+            if bumper_gap(s.x[b, i - 1], s.x[b, i], length) <= gap_min:
+                s.gap_hit[b] = i
+                break
+        j += n
