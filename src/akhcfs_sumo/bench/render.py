@@ -1,23 +1,21 @@
-"""``benchmarks/RESULTS.md``: the benchmark results as readable tables."""
+"""``benchmarks/RESULTS.md``: the benchmark results as readable tables.
+
+:func:`render_markdown` renders what a result holds: each section only where it was measured, and the sizes the
+run used (the quick mode's smaller task lists and memory checkpoints as well as the full run's). It renders a live
+result (int keys of the memory checkpoints) and one reloaded from ``results.json`` (str keys) to the same text.
+"""
 
 from __future__ import annotations
 
 from typing import Any
 
+SKIPPED_TITLES: dict[str, str] = {"td3_vs_sb3": "TD3 training throughput vs Stable-Baselines3"}
+"""The title of each benchmark section a run can skip (``results.json``'s ``skipped``)."""
 
-def render_markdown(res: dict[str, Any]) -> str:
-    """Readable table of the benchmark results."""
-    m = res["machine"]
-    lines = [
-        "# Benchmarks", "",
-        f"Measured {res['date']} on {m['cpu']} ({m['cores']} cores, {m['memory_gib']} GiB), {m['os']}; "
-        f"code {res['code_version']}; " + ", ".join(f"{k} {v}" for k, v in res["versions"].items()) + ".",
-        "Reproduce with `make bench`. Each figure compares against the simulator's own floor in the same run.",
-        "",
+
+def _cosim(c: dict[str, Any]) -> list[str]:
+    return [
         "## Co-simulation throughput: Python-controlled CACC vs SUMO-only (same platoon, same events)", "",
-    ]
-    c = res["cosim_vs_floor"]
-    lines += [
         "| scenario | events | repeats | Python CACC [steps/s] | SUMO-only floor [steps/s] | ratio | target |",
         "|---|---|---|---|---|---|---|",
         f"| {c['scenario']} | {c['events']} | {c['repeats']} | {c['python_cacc_steps_per_s']:,} | "
@@ -26,68 +24,112 @@ def render_markdown(res: dict[str, Any]) -> str:
         "Eq. (22), reads the whole platoon back, checks gaps and records the trace; the floor only replays the "
         "head (humans on SUMO's IDM, AVs on SUMO's own CACC model). Both include SUMO reload and insertion.",
     ]
-    if "controllers" in res:
-        c = res["controllers"]
-        lines += ["", f"## Controllers in the co-simulation ({c['events']} test events x {c['scenarios']} "
-                      "four-follower scenarios, one core)", "",
-                  "| controller | steps/s | us/step | ratio to SUMO-only | paper-scale (4,157,745 steps) [core-h] |",
-                  "|---|---|---|---|---|",
-                  f"| SUMO-only floor | {c['sumo_only']['steps_per_s']:,} | {c['sumo_only']['us_per_step']} | 1 | |"]
-        for k in ("cacc", "td3", "hcfs", "akhcfs"):
-            if k in c:
-                r = c[k]
-                lines.append(f"| {k} | {r['steps_per_s']:,} | {r['us_per_step']} | {r['ratio_to_sumo_only']} | "
-                             f"{r['projected_paper_scale_core_h']} |")
+
+
+def _controllers(c: dict[str, Any]) -> list[str]:
+    lines = [f"## Controllers in the co-simulation ({c['events']} test events x {c['scenarios']} "
+             "four-follower scenarios, one core)", "",
+             "| controller | steps/s | us/step | ratio to SUMO-only | paper-scale (4,157,745 steps) [core-h] |",
+             "|---|---|---|---|---|",
+             f"| SUMO-only floor | {c['sumo_only']['steps_per_s']:,} | {c['sumo_only']['us_per_step']} | 1 | |"]
+    for k in ("cacc", "td3", "hcfs", "akhcfs"):
+        if k in c:
+            r = c[k]
+            lines.append(f"| {k} | {r['steps_per_s']:,} | {r['us_per_step']} | {r['ratio_to_sumo_only']} | "
+                         f"{r['projected_paper_scale_core_h']} |")
+    if "projected_td3_hcfs_akhcfs" in c:
         p = c["projected_td3_hcfs_akhcfs"]
         lines += ["", f"Projected paper-scale evaluation of TD3 + HCFS + AK-HCFS: {p['core_hours']} core-hours, "
                       f"{p['wall_h_2_cores_ideal']} h on this 2-core machine at ideal parallel efficiency "
                       f"(target < {p['target_wall_h']} h; the measured efficiency is in the sweep section)."]
-    if "akhcfs_latency" in res:
-        a = res["akhcfs_latency"]
-        lines += ["", f"## AK-HCFS decision latency (full {a['iterations']}-iteration MCTS, one core, "
-                      f"{a['scenario']}, {a['events']} test events)", "",
-                  "| setting | decisions | share with MCTS | p50 [ms] | p99 [ms] | max [ms] | MCTS-only p50 | "
-                  "MCTS-only p99 |", "|---|---|---|---|---|---|---|---|"]
-        for k in ("default_depth_N", "worst_case_depth_M"):
+    return lines
+
+
+def _latency(a: dict[str, Any]) -> list[str]:
+    lines = [f"## AK-HCFS decision latency (full {a['iterations']}-iteration MCTS, one core, "
+             f"{a['scenario']}, {a['events']} test events)", "",
+             "| setting | decisions | share with MCTS | p50 [ms] | p99 [ms] | max [ms] | MCTS-only p50 | "
+             "MCTS-only p99 |", "|---|---|---|---|---|---|---|---|"]
+    for k in ("default_depth_N", "worst_case_depth_M"):
+        if k in a:
             r = a[k]
             lines.append(f"| {k} | {r['decisions']} | {r['mcts_share']} | {r['p50_ms']} | {r['p99_ms']} | "
                          f"{r['max_ms']} | {r['mcts_p50_ms']} | {r['mcts_p99_ms']} |")
-        lines += ["", f"Target p99 <= {a['target_p99_ms']} ms. N histogram (default): "
-                      f"{a['default_depth_N']['N_histogram']} (N = 0: TD3 alone, no search)."]
-    if "td3_vs_sb3" in res:
-        lines += ["", "## TD3 training throughput vs Stable-Baselines3 (same env, same hyperparameters: actor 32-16 "
-                      "tanh, critics 64-64 tanh (SB3 has one activation), buffer 20000, batch 100, update every 50, "
-                      "1k warm-up; one thread each)", "",
-                  "| env | ours [steps/s] | SB3 [steps/s] | ratio | target |", "|---|---|---|---|---|"]
-        for env, r in res["td3_vs_sb3"].items():
-            if "error" in r:
-                lines.append(f"| {env} | error: {r['error']} | | | |")
-            else:
-                lines.append(f"| {env} | {r['ours_steps_per_s']:,} | {r['sb3_steps_per_s']:,} | {r['ratio']} | "
-                             f">= {r['target_ratio']} |")
-    if "sweep" in res:
-        w = res["sweep"]
+    hist = ""
+    if "default_depth_N" in a:
+        hist = f" N histogram (default): {a['default_depth_N']['N_histogram']} (N = 0: TD3 alone, no search)."
+    return [*lines, "", f"Target p99 <= {a['target_p99_ms']} ms.{hist}"]
+
+
+def _td3(t: dict[str, Any]) -> list[str]:
+    lines = ["## TD3 training throughput vs Stable-Baselines3 (same env, same hyperparameters: actor 32-16 "
+             "tanh, critics 64-64 tanh (SB3 has one activation), buffer 20000, batch 100, update every 50, "
+             "1k warm-up; one thread each)", "",
+             "| env | ours [steps/s] | SB3 [steps/s] | ratio | target |", "|---|---|---|---|---|"]
+    for env, r in t.items():
+        if "error" in r:
+            lines.append(f"| {env} | error: {r['error']} | | | |")
+        else:
+            lines.append(f"| {env} | {r['ours_steps_per_s']:,} | {r['sb3_steps_per_s']:,} | {r['ratio']} | "
+                         f">= {r['target_ratio']} |")
+    return lines
+
+
+def _memory(m: dict[str, Any]) -> str:
+    """The memory sentence, over whichever checkpoints were measured (in run order)."""
+    at = sorted(m["at"].values(), key=lambda v: int(v["runs"]))  # int keys in a live run, str keys after JSON
+    rss = ", ".join(f"{v['rss_mb']} MB at {v['runs']} runs" for v in at)
+    peak = " / ".join(f"{v['peak_rss_mb']}" for v in at)
+    return (f"Memory per worker over a {m['runs']}-run sweep ({m['controller']}, {m['workers']} workers, "
+            f"no worker recycling): RSS {rss}; peak {peak} MB (flat: {m['flat']}).")
+
+
+def _sweep(w: dict[str, Any]) -> list[str]:
+    lines: list[str] = []
+    if "throughput" in w:
         t = w["throughput"]
-        lines += ["", f"## Sweep throughput ({t['events']} test events x {t['scenarios']} scenarios per controller, "
-                      f"{t['workers']} worker)", "",
+        lines += [f"## Sweep throughput ({t['events']} test events x {t['scenarios']} scenarios per controller, "
+                  f"{t['workers']} worker)", "",
                   "| controller | runs | runs/min | runs/min per busy core | sim-steps/s per core |",
                   "|---|---|---|---|---|"]
         for c in ("cacc", "td3", "hcfs", "akhcfs"):
-            if c in t:
+            if c in t and "runs" in t[c]:
                 r = t[c]
                 lines.append(f"| {c} | {r['runs']} | {r['runs_per_min']:,} | {r['runs_per_min_per_core']:,} | "
                              f"{r['steps_per_s_per_core']:,} |")
-        e, pj, m = w["parallel_efficiency"], w["projection"], w["memory"]
-        at = {str(k): v for k, v in m["at"].items()}  # int keys in a live run, str keys after JSON
+    if "parallel_efficiency" in w:
+        e = w["parallel_efficiency"]
         lines += ["", f"Parallel efficiency ({e['controller']}, {e['runs']} runs): T1 = {e['t1_s']} s, T2 = "
-                      f"{e['t2_s']} s, efficiency T1 / (2 T2) = {e['efficiency']} (target >= 0.85).", "",
-                  f"Projected paper-scale evaluation ({pj['steps_per_controller']:,} steps per controller, "
-                  f"{pj['workers']} workers at the measured efficiency): "
+                      f"{e['t2_s']} s, efficiency T1 / (2 T2) = {e['efficiency']} (target >= 0.85)."]
+    if "projection" in w:
+        pj = w["projection"]
+        lines += ["", f"Projected paper-scale evaluation ({pj['steps_per_controller']:,} steps per controller, "
+                      f"{pj['workers']} workers at the measured efficiency): "
                   + ", ".join(f"{k} {v} h" for k, v in pj["per_controller_h"].items())
                   + f"; all four {pj['total_h']} h ({pj['core_h']} core-h); TD3 + HCFS + AK-HCFS "
-                  f"{round(sum(v for k, v in pj['per_controller_h'].items() if k != 'cacc'), 3)} h (target < 1 h).",
-                  "", f"Memory per worker over a {m['runs']}-run sweep ({m['controller']}, {m['workers']} workers, "
-                      f"no worker recycling): RSS {at['100']['rss_mb']} MB at 100 runs, "
-                      f"{at['1000']['rss_mb']} MB at 1000 runs; peak {at['100']['peak_rss_mb']} / "
-                      f"{at['1000']['peak_rss_mb']} MB (flat: {m['flat']})."]
+                  f"{round(sum(v for k, v in pj['per_controller_h'].items() if k != 'cacc'), 3)} h (target < 1 h)."]
+    if "memory" in w and w["memory"].get("at"):
+        lines += ["", _memory(w["memory"])]
+    return lines
+
+
+def render_markdown(res: dict[str, Any]) -> str:
+    """Readable tables of a benchmark result (live, or reloaded from ``results.json``): what was measured."""
+    m = res["machine"]
+    lines = [
+        "# Benchmarks", "",
+        f"Measured {res['date']} on {m['cpu']} ({m['cores']} cores, {m['memory_gib']} GiB), {m['os']}; "
+        f"code {res['code_version']}; " + ", ".join(f"{k} {v}" for k, v in res["versions"].items()) + ".",
+        "Reproduce with `make bench`. Each figure compares against the simulator's own floor in the same run.",
+    ]
+    if res.get("quick"):
+        lines += ["", "Quick run (`akhcfs bench --quick`): a smoke run of every benchmark on small task lists; its "
+                      "figures are not comparable with a full run's."]
+    sections = (("cosim_vs_floor", _cosim), ("controllers", _controllers), ("akhcfs_latency", _latency),
+                ("td3_vs_sb3", _td3), ("sweep", _sweep))
+    for key, render in sections:
+        if key in res:
+            lines += ["", *render(res[key])]
+        elif key in res.get("skipped", {}):
+            lines += ["", f"## {SKIPPED_TITLES.get(key, key)}", "", f"Not measured: {res['skipped'][key]}."]
     return "\n".join(lines) + "\n"

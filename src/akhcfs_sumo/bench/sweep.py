@@ -157,10 +157,15 @@ def bench_memory(n_runs: int = 1000, checkpoints: Sequence[int] = (100, 1000), w
 
 
 def run_all(quick: bool = False) -> dict[str, Any]:
-    """Every sweep benchmark (``quick``: smaller task lists, for CI smoke) and the paper-scale projection."""
+    """Every sweep benchmark and the paper-scale projection.
+
+    Full: throughput on 10 test events x 15 scenarios per controller, parallel efficiency on 30 x 15 runs, memory
+    over 1000 runs (checkpoints 100 and 1000). ``quick`` (a smoke run, seconds per benchmark): 1 event x 15
+    scenarios, 2 x 15 runs, memory over 150 runs (checkpoints 100 and 150).
+    """
     ctl = [c for c in ("cacc", "td3", "hcfs", "akhcfs") if c in available()]
-    thr = bench_throughput(ctl, n_events=2 if quick else 10)
-    eff = bench_parallel_efficiency("hcfs" if "hcfs" in ctl else ctl[0], n_events=4 if quick else 30)
+    thr = bench_throughput(ctl, n_events=1 if quick else 10)
+    eff = bench_parallel_efficiency("hcfs" if "hcfs" in ctl else ctl[0], n_events=2 if quick else 30)
     mem = bench_memory(n_runs=150 if quick else 1000, checkpoints=(100, 150) if quick else (100, 1000))
     return {"machine": machine(), "throughput": thr, "parallel_efficiency": eff,
             "projection": project_paper_scale(thr, eff["efficiency"], workers=2), "memory": mem, "quick": quick}

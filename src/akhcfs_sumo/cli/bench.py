@@ -7,7 +7,16 @@ from pathlib import Path
 
 from akhcfs_sumo.bench import main as bench_main
 
+SKIP_SB3_OPTION = "--skip-sb3"
+"""The option of ``akhcfs bench`` that leaves out the TD3 vs Stable-Baselines3 comparison (where the parser has it)."""
+
 
 def run(args: argparse.Namespace) -> int:
-    """Run the benchmarks and write benchmarks/results.json and benchmarks/RESULTS.md."""
-    return bench_main(quick=args.quick, out_dir=Path(args.out))
+    """Run the benchmarks and write ``results.json`` and ``RESULTS.md`` under ``--out``; the exit status.
+
+    A missing optional extra (Stable-Baselines3) is a one-line error before anything runs; ``--skip-sb3`` (read
+    only where the parser defines it) leaves that comparison out, and the error names it only then.
+    """
+    skip = getattr(args, "skip_sb3", None)
+    return bench_main(quick=args.quick, out_dir=Path(args.out), skip_sb3=bool(skip),
+                      skip_hint=SKIP_SB3_OPTION if skip is not None else None)
