@@ -81,6 +81,10 @@ def test_every_command_is_in_the_table_and_loads():
         assert callable(load_command(name)) and load_command(name) is getattr(importlib.import_module(module), func)
     assert isinstance(parser.parse_args(["scenarios"]).func, Command)
     assert SWEEP_BACKENDS == BACKENDS  # the parser's copy of the sweep's backends
+    from akhcfs_sumo.cli import BATCH_SLOTS
+    from akhcfs_sumo.sim.batch import DEFAULT_SLOTS
+
+    assert BATCH_SLOTS == DEFAULT_SLOTS  # the parser's copy of the batch default
     with pytest.raises(KeyError):
         Command("nope")
 

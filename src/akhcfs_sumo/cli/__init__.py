@@ -48,6 +48,9 @@ from typing import Any
 from akhcfs_sumo.errors import Terminated, UserError
 from akhcfs_sumo.paths import CONTROLLERS_DIR, DEFAULT_CATALOGUE, DEFAULT_SHARED
 
+BATCH_SLOTS = 32
+"""default of ``--batch`` (:data:`akhcfs_sumo.sim.batch.DEFAULT_SLOTS`, checked by ``tests/test_cli.py``)"""
+
 COMMANDS: dict[str, str] = {
     "experiment": "akhcfs_sumo.cli.experiment:run",
     "compare": "akhcfs_sumo.cli.experiment:compare",
@@ -114,6 +117,9 @@ def add_evaluate_parser(sub: Any) -> argparse.ArgumentParser:
     e.add_argument("--event-id", action="append", default=None, metavar="ID", help="only this event (repeatable)")
     e.add_argument("--seeds", default="0", help="seeds: 0, 0,1,2 or 0-4")
     e.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="worker processes")
+    e.add_argument("--batch", type=int, default=BATCH_SLOTS, metavar="B",
+                   help=f"runs each worker steps together in one SUMO simulation, 1-64 (default {BATCH_SLOTS}; "
+                        "1: every run alone; results are the same)")
     e.add_argument("--backend", choices=SWEEP_BACKENDS, default="process",
                    help="process (multiprocessing) or ray (joins RAY_ADDRESS when set, else a local Ray)")
     e.add_argument("--stress", action="store_true", help="also run the synthetic stress events (akhcfs_sumo.stress)")
@@ -169,6 +175,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", default=None, help="results folder (default experiments/results/<name>)")
     e.add_argument("--controller-set", action="append", default=[], metavar="KEY=VALUE",
                    help="controller option, e.g. --controller-set horizon=20 for akhcfs (repeatable)")
+    e.add_argument("--batch", type=int, default=BATCH_SLOTS, metavar="B",
+                   help=f"runs stepped together in one SUMO simulation, 1-64 (default {BATCH_SLOTS}; 1: every run "
+                        "alone; results are the same)")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_common(e)
     e.set_defaults(func=Command("experiment"))
@@ -261,8 +270,11 @@ def build_parser() -> argparse.ArgumentParser:
     add_report_parser(sub)
 
     bn = sub.add_parser("bench", help="run the benchmarks (writes benchmarks/results.json and RESULTS.md)")
-    bn.add_argument("--quick", action="store_true", help="short version (for CI smoke)")
-    bn.add_argument("--out", default="benchmarks", help="output folder")
+    bn.add_argument("--quick", action="store_true",
+                    help="short version (for CI smoke; needs --out: its figures are not comparable with a full run)")
+    bn.add_argument("--out", default=None, help="output folder (default benchmarks/; required with --quick)")
+    bn.add_argument("--skip-sb3", action="store_true",
+                    help="leave out the TD3 vs Stable-Baselines3 comparison (needs the sb3 extra)")
     bn.set_defaults(func=Command("bench"))
     return p
 

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from akhcfs_sumo.bench import main as bench_main
+from akhcfs_sumo.errors import UserError
 
 SKIP_SB3_OPTION = "--skip-sb3"
 """The option of ``akhcfs bench`` that leaves out the TD3 vs Stable-Baselines3 comparison (where the parser has it)."""
@@ -18,5 +19,9 @@ def run(args: argparse.Namespace) -> int:
     only where the parser defines it) leaves that comparison out, and the error names it only then.
     """
     skip = getattr(args, "skip_sb3", None)
-    return bench_main(quick=args.quick, out_dir=Path(args.out), skip_sb3=bool(skip),
+    if args.out is None and args.quick:
+        raise UserError("bench --quick needs --out DIR: its figures would replace the committed full results in "
+                        "benchmarks/")
+    out = Path(args.out or "benchmarks")
+    return bench_main(quick=args.quick, out_dir=out, skip_sb3=bool(skip),
                       skip_hint=SKIP_SB3_OPTION if skip is not None else None)

@@ -52,6 +52,8 @@ def run(args: argparse.Namespace) -> int:
         raise SweepError(f"--name {name!r}: must be a plain folder name")
     if args.workers < 1:
         raise SweepError(f"--workers must be >= 1, got {args.workers}")
+    if not 1 <= args.batch <= 64:
+        raise SweepError(f"--batch must be 1..64, got {args.batch}")
     controllers = [c.strip().lower() for c in args.controllers.split(",") if c.strip()]
     if not controllers:
         raise SweepError("--controllers: no controller given")
@@ -78,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
                    cfg_for=cfgs.__getitem__, progress=not args.no_progress, plugins=args.plugin,
                    max_steps=args.max_steps, retry_failed=not args.no_retry_failed,
                    max_tasks_per_child=args.max_tasks_per_child or None, companions=not args.no_cases,
-                   data_info=data_info)
+                   data_info=data_info, batch_slots=args.batch)
     s = df.attrs["summary"]
     print(f"\nevaluate: {s['n_ok']} of {s['n_tasks']} runs finished ({s['n_resumed']} resumed), "
           f"{s['n_collision_runs']} with a collision, {s['n_failed']} failed; {s['wall_s']:.1f} s; results in "

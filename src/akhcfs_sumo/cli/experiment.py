@@ -40,7 +40,10 @@ def run(args: argparse.Namespace) -> int:
         if len(keys) != 1:
             raise ConfigError(f"--controller-set {text!r}: expected KEY=VALUE with a plain key")
         options[keys[0]] = tuple(value) if isinstance(value, list) else value
-    df = run_experiment(spec, cfg, controller_options=options, progress=not args.no_progress)
+    if not 1 <= args.batch <= 64:
+        raise ConfigError(f"--batch must be 1..64, got {args.batch}")
+    df = run_experiment(spec, cfg, controller_options=options, progress=not args.no_progress,
+                        batch_slots=args.batch)
     tab = summary_table(df)
     n_runs = df.drop_duplicates(["scenario", "event_id"]).shape[0]
     n_reused = int(json.loads((out / "run.json").read_text()).get("n_resumed", 0))

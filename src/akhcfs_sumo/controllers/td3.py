@@ -31,9 +31,27 @@ def policy_path(cfg: Config, override: str | Path | None = None) -> Path:
     return Path(override or cfg.policy.path or os.environ.get(POLICY_ENV) or DEFAULT_POLICY)
 
 
+_POLICIES: dict[tuple[str, int, int, tuple[int, ...]], Policy] = {}
+"""policies read in this process, by file (path, modification time, size) and expected actor size"""
+
+
 def load_policy(cfg: Config, override: str | Path | None = None) -> Policy:
-    """The run's policy, checked against the configured actor size."""
-    return Policy(policy_path(cfg, override), cfg.policy.actor_hidden)
+    """The run's policy, checked against the configured actor size.
+
+    A file is read once per process while it is unchanged (same path, modification time and size): a sweep builds
+    a controller per run, and reading the file costs milliseconds (torch's loader). The policy is read-only.
+    """
+    path = policy_path(cfg, override)
+    hidden = tuple(cfg.policy.actor_hidden)
+    try:
+        st = path.stat()
+    except OSError:
+        return Policy(path, hidden)  # the policy's own error names the missing file
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size, hidden)
+    policy = _POLICIES.get(key)
+    if policy is None:
+        policy = _POLICIES[key] = Policy(path, hidden)
+    return policy
 
 
 class TD3Controller(Controller):

@@ -95,18 +95,23 @@ class _Roads:
         except (ImportError, AttributeError):
             pass
 
-    def insert(self, road: int, scenario: str, x: list[float], v: list[float]) -> list[str]:
-        """Add a platoon on ``road`` at positions ``x``, speeds ``v``; returns its SUMO ids (unique per run)."""
+    def insert(self, road: int, scenario: str, x: list[float], v: list[float], sumo_models: bool = False
+               ) -> list[str]:
+        """Add a platoon on ``road`` at positions ``x``, speeds ``v``; returns its SUMO ids (unique per run).
+
+        With ``sumo_models`` the AVs get SUMO's own CACC model instead of Python control (the benchmark floor).
+        """
         self.serial += 1
         names = vehicle_ids(scenario)
         sids = [f"r{road}.{self.serial}.{n}" for n in names]
         lib = self.ls
+        types = dict(TYPE_OF, A="av_sumo") if sumo_models else TYPE_OF
         try:
             for vid, kind, xi, vi in zip(sids, ["head", *scenario], x, v, strict=True):
-                lib.vehicle.add(vid, f"route{road}", typeID=TYPE_OF[kind], depart="now", departLane="0",
+                lib.vehicle.add(vid, f"route{road}", typeID=types[kind], depart="now", departLane="0",
                                 departPos=repr(xi), departSpeed=repr(vi))
                 lib.vehicle.moveTo(vid, f"road{road}_0", xi)
-                if kind in ("head", "A"):
+                if kind == "head" or (kind == "A" and not sumo_models):
                     lib.vehicle.setSpeedMode(vid, 0)
         except Exception as exc:
             raise SumoError(f"SUMO refused to insert the platoon: {exc}") from None
@@ -307,3 +312,50 @@ def _result(s: BatchArrays, b: int, h: _Slot, follower: int, source: str, roads:
     return RunResult(job.event.event_id, job.scenario, h.controller.name, job.seed, k, h.n_steps, collision,
                      k if collision else -1, pair, source, int(s.n_nonfinite[b]), int(s.n_clipped[b]),
                      time.perf_counter() - h.t0, trace, extras, (follower or None) if collision else None)
+
+
+def run_floor_batch(jobs: list[Job], cfg: Config, slots: int = DEFAULT_SLOTS) -> int:
+    """Benchmark floor of the batch: the same platoons on the same roads, refilled the same way, nothing decided.
+
+    Every follower is left to SUMO's own models (humans IDM, AVs SUMO's CACC); per step only the heads' replay
+    ``setSpeed`` and one ``simulationStep``, nothing read back. Returns the run-steps simulated.
+    """
+    roads = _Roads(cfg, False)
+    road = road_length()
+    dt = cfg.sim.dt
+    queue = list(reversed(jobs))
+    held: list[tuple[list[str], list[float], int] | None] = [None] * min(slots, len(jobs))
+    steps = 0
+
+    def fill(b: int) -> None:
+        while queue:
+            job = queue.pop()
+            ev, sc = job.event, job.scenario
+            check_fits(ev, len(sc), cfg, road)
+            st = initial_state(float(ev.v[0]), head_start_position(ev, len(sc), cfg), sc, cfg)
+            rec_x = np.asarray(ev.x, dtype=float)
+            hv = ((rec_x[1:] - rec_x[:-1]) / dt).tolist()
+            end = len(hv) if job.max_steps is None else min(job.max_steps, len(hv))
+            if end > 0:
+                held[b] = (roads.insert(b, sc, st.x, st.v, sumo_models=True), hv, end)
+                return
+        held[b] = None
+
+    for b in range(len(held)):
+        fill(b)
+    k = [0] * len(held)
+    setspeed = roads.setspeed
+    while any(h is not None for h in held):
+        for b, h in enumerate(held):
+            if h is not None:
+                setspeed(h[0][0], h[1][k[b]])
+        roads.step()
+        for b, h in enumerate(held):
+            if h is not None:
+                k[b] += 1
+                steps += 1
+                if k[b] >= h[2]:
+                    roads.remove(h[0])
+                    k[b] = 0
+                    fill(b)
+    return steps
