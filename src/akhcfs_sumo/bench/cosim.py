@@ -25,6 +25,7 @@ from akhcfs_sumo.paths import DEFAULT_CATALOGUE
 from akhcfs_sumo.report.paper import PAPER_STEPS_PER_CONTROLLER
 from akhcfs_sumo.scenarios import mixed_scenarios
 from akhcfs_sumo.sim.backend import make_backend
+from akhcfs_sumo.sim.batch import DEFAULT_SLOTS, Job, run_batch, run_floor_batch
 from akhcfs_sumo.sim.cosim import SumoPlatoon
 from akhcfs_sumo.sim.run import head_start_position, run_event
 from akhcfs_sumo.vehicles.platoon import PlatoonState, initial_state
@@ -73,6 +74,39 @@ def bench_cosim_vs_floor(n_events: int = 40, repeats: int = 5, scenario: str = "
         "note": "collision-free steps only for the Python run (a collision ends a run); ratio = fraction of "
                 "SUMO-only throughput kept",
     }
+
+
+def bench_batch_vs_floor(n_events: int = 20, repeats: int = 3,
+                         slot_counts: tuple[int, ...] = (1, 8, 16, 32, 64)) -> dict[str, Any]:
+    """Python-controlled CACC batched against the batched SUMO-only floor, for several batch sizes B.
+
+    Both step the same runs (every test event x 15 scenarios) through B roads of the batch network, refilling a
+    road when its run ends; the Python side decides every AV (:func:`~akhcfs_sumo.sim.batch.run_batch`, no
+    emissions), the floor leaves every follower to SUMO's models (:func:`~akhcfs_sumo.sim.batch.run_floor_batch`).
+    Interleaved repetitions, medians; the B with the most Python CACC steps/s is reported as the best.
+    """
+    cfg = Config()
+    events = shipped_test_events(n_events)
+    jobs = [Job(e, sc) for e in events for sc in mixed_scenarios(4)]
+    ctl = make_controller("cacc", cfg)
+    list(run_batch(jobs[:4], lambda j: ctl, cfg, slots=4))  # warm-up: SUMO start, kernels
+    rows = []
+    for b in slot_counts:
+        t_py, t_fl, steps, fsteps = [], [], 0, 0
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            steps = sum(r.steps for _, r in run_batch(jobs, lambda j: ctl, cfg, slots=b))
+            t_py.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            fsteps = run_floor_batch(jobs, cfg, slots=b)
+            t_fl.append(time.perf_counter() - t0)
+        py, fl = steps / statistics.median(t_py), fsteps / statistics.median(t_fl)
+        rows.append({"slots": b, "python_cacc_steps_per_s": round(py), "sumo_only_steps_per_s": round(fl),
+                     "ratio": round(py / fl, 3)})
+    best = max(rows, key=lambda r: r["python_cacc_steps_per_s"])
+    return {"events": len(events), "scenarios": 15, "runs": len(jobs), "steps": fsteps, "repeats": repeats,
+            "by_slots": rows, "best_slots": best["slots"], "default_slots": DEFAULT_SLOTS,
+            "note": "ratio = Python CACC steps/s over SUMO-only steps/s at the same batch size"}
 
 
 def bench_controllers(n_events: int = 6, controllers: tuple[str, ...] = ("cacc", "td3", "hcfs", "akhcfs"),

@@ -26,6 +26,21 @@ def _cosim(c: dict[str, Any]) -> list[str]:
     ]
 
 
+def _batch(b: dict[str, Any]) -> list[str]:
+    lines = ["## Many platoons per SUMO simulation: Python-controlled CACC vs SUMO-only, by batch size", "",
+             f"{b['runs']} runs ({b['events']} test events x {b['scenarios']} scenarios, {b['steps']:,} steps), "
+             f"median of {b['repeats']} interleaved repetitions per batch size B. Python CACC decides every AV every "
+             "step, reads every vehicle's position and speed back and keeps the trace (no emissions); the floor "
+             "steps the same platoons on the same roads, refilled the same way, with every follower on SUMO's "
+             "own models and only the heads' replay set.", "",
+             "| B | Python CACC steps/s | SUMO-only steps/s | ratio |", "|---|---|---|---|"]
+    for r in b["by_slots"]:
+        lines.append(f"| {r['slots']} | {r['python_cacc_steps_per_s']:,} | {r['sumo_only_steps_per_s']:,} | "
+                     f"{r['ratio']} |")
+    lines += ["", f"Fastest Python CACC at B = {b['best_slots']} (the default is {b['default_slots']})."]
+    return lines
+
+
 def _controllers(c: dict[str, Any]) -> list[str]:
     lines = [f"## Controllers in the co-simulation ({c['events']} test events x {c['scenarios']} "
              "four-follower scenarios, one core)", "",
@@ -88,15 +103,28 @@ def _sweep(w: dict[str, Any]) -> list[str]:
     lines: list[str] = []
     if "throughput" in w:
         t = w["throughput"]
+        batched = any(isinstance(v, dict) and "unbatched" in v for v in t.values())
         lines += [f"## Sweep throughput ({t['events']} test events x {t['scenarios']} scenarios per controller, "
-                  f"{t['workers']} worker)", "",
-                  "| controller | runs | runs/min | runs/min per busy core | sim-steps/s per core |",
-                  "|---|---|---|---|---|"]
-        for c in ("cacc", "td3", "hcfs", "akhcfs"):
+                  f"{t['workers']} worker)", ""]
+        if batched:
+            lines += [f"Each controller's runs unbatched (every run alone in the worker's SUMO, the path before "
+                      f"batching) and batched ({t['batch_slots']} runs per SUMO simulation), in the same run; "
+                      f"AK-HCFS on {t.get('events_akhcfs', t['events'])} events.", "",
+                      "| controller | runs | sim-steps/s per core, unbatched | batched | batched / unbatched | "
+                      "runs/min (batched, end to end) |", "|---|---|---|---|---|---|"]
+        else:
+            lines += ["| controller | runs | runs/min | runs/min per busy core | sim-steps/s per core |",
+                      "|---|---|---|---|---|"]
+        for c in ("cacc", "td3", "hcfs", "akhcfs", "akhcfs_depth_M"):
             if c in t and "runs" in t[c]:
                 r = t[c]
-                lines.append(f"| {c} | {r['runs']} | {r['runs_per_min']:,} | {r['runs_per_min_per_core']:,} | "
-                             f"{r['steps_per_s_per_core']:,} |")
+                if batched and "unbatched" in r:
+                    lines.append(f"| {c} | {r['runs']} | {r['unbatched']['steps_per_s_per_core']:,} | "
+                                 f"{r['steps_per_s_per_core']:,} | {r['batched_over_unbatched']} | "
+                                 f"{r['runs_per_min']:,} |")
+                else:
+                    lines.append(f"| {c} | {r['runs']} | {r['runs_per_min']:,} | {r['runs_per_min_per_core']:,} | "
+                                 f"{r['steps_per_s_per_core']:,} |")
     if "parallel_efficiency" in w:
         e = w["parallel_efficiency"]
         lines += ["", f"Parallel efficiency ({e['controller']}, {e['runs']} runs): T1 = {e['t1_s']} s, T2 = "
@@ -106,8 +134,9 @@ def _sweep(w: dict[str, Any]) -> list[str]:
         lines += ["", f"Projected paper-scale evaluation ({pj['steps_per_controller']:,} steps per controller, "
                       f"{pj['workers']} workers at the measured efficiency): "
                   + ", ".join(f"{k} {v} h" for k, v in pj["per_controller_h"].items())
-                  + f"; all four {pj['total_h']} h ({pj['core_h']} core-h); TD3 + HCFS + AK-HCFS "
-                  f"{round(sum(v for k, v in pj['per_controller_h'].items() if k != 'cacc'), 3)} h (target < 1 h)."]
+                  + f"; all four {pj['total_h']} h = {round(60 * pj['total_h'], 1)} min ({pj['core_h']} core-h); "
+                  f"TD3 + HCFS + AK-HCFS "
+                  f"{round(sum(v for k, v in pj['per_controller_h'].items() if k != 'cacc'), 3)} h."]
     if "memory" in w and w["memory"].get("at"):
         lines += ["", _memory(w["memory"])]
     return lines
@@ -125,7 +154,8 @@ def render_markdown(res: dict[str, Any]) -> str:
     if res.get("quick"):
         lines += ["", "Quick run (`akhcfs bench --quick`): a smoke run of every benchmark on small task lists; its "
                       "figures are not comparable with a full run's."]
-    sections = (("cosim_vs_floor", _cosim), ("controllers", _controllers), ("akhcfs_latency", _latency),
+    sections = (("cosim_vs_floor", _cosim), ("batch_vs_floor", _batch), ("controllers", _controllers),
+                ("akhcfs_latency", _latency),
                 ("td3_vs_sb3", _td3), ("sweep", _sweep))
     for key, render in sections:
         if key in res:

@@ -13,7 +13,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from akhcfs_sumo.bench.cosim import bench_akhcfs_latency, bench_controllers, bench_cosim_vs_floor
+from akhcfs_sumo.bench.cosim import (
+    bench_akhcfs_latency,
+    bench_batch_vs_floor,
+    bench_controllers,
+    bench_cosim_vs_floor,
+)
 from akhcfs_sumo.bench.render import render_markdown
 from akhcfs_sumo.bench.sweep import run_all
 from akhcfs_sumo.bench.td3 import ENVS, bench_td3_vs_sb3, require_sb3
@@ -46,6 +51,8 @@ def main(quick: bool = False, out_dir: Path | str = "benchmarks", skip_sb3: bool
     res: dict[str, Any] = {"date": now_iso(), "machine": machine(), "code_version": code_version(),
                            "versions": versions(), "quick": quick}
     res["cosim_vs_floor"] = bench_cosim_vs_floor(n_events=8 if quick else 40, repeats=2 if quick else 5)
+    res["batch_vs_floor"] = bench_batch_vs_floor(n_events=2 if quick else 20, repeats=1 if quick else 3,
+                                                 slot_counts=(1, 32) if quick else (1, 8, 16, 32, 64))
     res["controllers"] = bench_controllers(n_events=1 if quick else 6)
     res["akhcfs_latency"] = bench_akhcfs_latency(n_events=1 if quick else 4)
     if skip_sb3:

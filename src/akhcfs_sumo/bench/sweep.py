@@ -32,6 +32,7 @@ from akhcfs_sumo.controllers import available
 from akhcfs_sumo.provenance import machine
 from akhcfs_sumo.report.paper import PAPER_STEPS_PER_CONTROLLER
 from akhcfs_sumo.scenarios import mixed_scenarios
+from akhcfs_sumo.sim.batch import DEFAULT_SLOTS
 from akhcfs_sumo.sweep import run_sweep
 
 
@@ -44,47 +45,73 @@ def _load() -> list[float]:
 
 
 def _timed_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Sequence[Any], workers: int,
-                 max_steps: int | None = None, max_tasks_per_child: int | None = 1000) -> dict[str, Any]:
+                 max_steps: int | None = None, max_tasks_per_child: int | None = 1000,
+                 batch_slots: int = DEFAULT_SLOTS, controller_options: dict[str, dict[str, Any]] | None = None
+                 ) -> dict[str, Any]:
     """One fresh sweep in a temporary folder: end-to-end seconds and its timings table."""
     with tempfile.TemporaryDirectory(prefix="akhcfs-bench-") as tmp:
         t0 = time.perf_counter()
         df = run_sweep(list(controllers), list(scenarios), list(events), [0], Path(tmp), workers=workers,
                        progress=False, max_steps=max_steps, max_tasks_per_child=max_tasks_per_child,
-                       companions=False, trace_events=[])
+                       companions=False, trace_events=[], batch_slots=batch_slots,
+                       controller_options=controller_options)
         wall = time.perf_counter() - t0
         tim = pd.read_csv(Path(tmp) / "timings.csv")
     return {"wall_s": wall, "timings": tim, "summary": df.attrs["summary"]}
 
 
-def bench_throughput(controllers: Sequence[str] = ("cacc", "td3", "hcfs"), n_events: int = 10,
-                     scenarios: Sequence[str] | None = None) -> dict[str, Any]:
-    """Per controller, one worker: runs per minute (end to end and per core) and sim-steps per second per core.
+THROUGHPUT_CASES: dict[str, tuple[str, dict[str, Any]]] = {
+    "cacc": ("cacc", {}), "td3": ("td3", {}), "hcfs": ("hcfs", {}), "akhcfs": ("akhcfs", {}),
+    "akhcfs_depth_M": ("akhcfs", {"mcts_depth": "M"}),
+}
+"""what the throughput benchmark measures: a label, the controller and its options"""
 
-    ``steps_per_s_per_core`` = simulated steps / sum of the runs' in-worker wall times (what one core does);
-    ``runs_per_min`` = runs / end-to-end wall time (with pool start-up and record writing).
+
+def _throughput(tim: pd.DataFrame, wall: float) -> dict[str, Any]:
+    """Runs per minute and steps per second per core of one timed sweep."""
+    busy = float(tim["wall_s"].sum())
+    steps = int(tim["steps"].sum())
+    return {"runs": len(tim), "steps": steps, "wall_s": round(wall, 2), "busy_s": round(busy, 2),
+            "runs_per_min": round(60.0 * len(tim) / wall, 1),
+            "runs_per_min_per_core": round(60.0 * len(tim) / busy, 1) if busy > 0 else None,
+            "steps_per_s_per_core": round(steps / busy) if busy > 0 else None, "overhead_s": round(wall - busy, 2)}
+
+
+def bench_throughput(controllers: Sequence[str] = ("cacc", "td3", "hcfs"), n_events: int = 10,
+                     scenarios: Sequence[str] | None = None, batch_slots: int = DEFAULT_SLOTS,
+                     slow_events: int | None = None) -> dict[str, Any]:
+    """Per controller, one worker, unbatched (every run alone) and batched: runs per minute and steps/s per core.
+
+    ``steps_per_s_per_core`` = simulated steps / sum of the runs' in-worker wall times (what one core does; a
+    batched run's wall time is its share of its batch's); ``runs_per_min`` = runs / end-to-end wall time (with
+    pool start-up and record writing); ``batched_over_unbatched`` the ratio of the two per-core rates. The AK-HCFS
+    cases run on ``slow_events`` events (default ``n_events``).
     """
     scs = list(scenarios or mixed_scenarios(4))
     evs = shipped_test_events(n_events)
-    out: dict[str, Any] = {"events": len(evs), "scenarios": len(scs), "workers": 1, "load_before": _load()}
-    for c in controllers:
+    slow = shipped_test_events(slow_events or n_events)
+    out: dict[str, Any] = {"events": len(evs), "events_akhcfs": len(slow), "scenarios": len(scs), "workers": 1,
+                           "batch_slots": batch_slots, "load_before": _load()}
+    for label in controllers:
+        c, opts = THROUGHPUT_CASES.get(label, (label, {}))
         if c not in available():
-            out[c] = {"skipped": "not registered"}
+            out[label] = {"skipped": "not registered"}
             continue
-        r = _timed_sweep([c], scs, evs, workers=1)
-        tim = r["timings"]
-        busy = float(tim["wall_s"].sum())
-        steps = int(tim["steps"].sum())
-        out[c] = {"runs": len(tim), "steps": steps, "wall_s": round(r["wall_s"], 2), "busy_s": round(busy, 2),
-                  "runs_per_min": round(60.0 * len(tim) / r["wall_s"], 1),
-                  "runs_per_min_per_core": round(60.0 * len(tim) / busy, 1) if busy > 0 else None,
-                  "steps_per_s_per_core": round(steps / busy) if busy > 0 else None,
-                  "overhead_s": round(r["wall_s"] - busy, 2)}
+        e = slow if c == "akhcfs" else evs
+        res = {}
+        for mode, slots in (("unbatched", 1), ("batched", batch_slots)):
+            r = _timed_sweep([c], scs, e, workers=1, batch_slots=slots, controller_options={c: opts} if opts else None)
+            res[mode] = _throughput(r["timings"], r["wall_s"])
+        u, b = res["unbatched"]["steps_per_s_per_core"], res["batched"]["steps_per_s_per_core"]
+        out[label] = {**res["batched"], "unbatched": res["unbatched"], "options": opts,
+                      "batched_over_unbatched": round(b / u, 2) if u and b else None}
     out["load_after"] = _load()
     return out
 
 
-def bench_parallel_efficiency(controller: str = "hcfs", n_events: int = 30,
-                              scenarios: Sequence[str] | None = None) -> dict[str, Any]:
+def bench_parallel_efficiency(controller: str | Sequence[str] = "hcfs", n_events: int = 30,
+                              scenarios: Sequence[str] | None = None, batch_slots: int = DEFAULT_SLOTS
+                              ) -> dict[str, Any]:
     """The same task list with 1 and 2 workers: efficiency = T1 / (2 T2) on end-to-end wall times.
 
     Also the utilisation (sum of in-worker run times over workers x wall) and the per-run slowdown with two
@@ -95,12 +122,15 @@ def bench_parallel_efficiency(controller: str = "hcfs", n_events: int = 30,
     res = {}
     load0 = _load()
     for w in (1, 2):
-        r = _timed_sweep([controller], scs, evs, workers=w)
+        ctl = [controller] if isinstance(controller, str) else list(controller)
+        r = _timed_sweep(ctl, scs, evs, workers=w, batch_slots=batch_slots)
         tim = r["timings"]
         res[w] = {"wall_s": r["wall_s"], "busy_s": float(tim["wall_s"].sum()), "runs": len(tim),
                   "mean_run_s": float(tim["wall_s"].mean())}
     t1, t2 = res[1]["wall_s"], res[2]["wall_s"]
-    return {"controller": controller, "runs": res[1]["runs"], "events": len(evs), "scenarios": len(scs),
+    return {"controller": controller if isinstance(controller, str) else ",".join(controller),
+            "batch_slots": batch_slots, "runs": res[1]["runs"], "events": len(evs),
+            "scenarios": len(scs),
             "t1_s": round(t1, 2), "t2_s": round(t2, 2), "efficiency": round(t1 / (2.0 * t2), 3),
             "speedup": round(t1 / t2, 3),
             "utilisation_1": round(res[1]["busy_s"] / t1, 3), "utilisation_2": round(res[2]["busy_s"] / (2 * t2), 3),
@@ -119,15 +149,14 @@ def project_paper_scale(throughput: dict[str, Any], efficiency: float, workers: 
                            "efficiency": efficiency, "per_controller_h": {}}
     total = 0.0
     for c, v in throughput.items():
-        if not isinstance(v, dict) or not v.get("steps_per_s_per_core"):
+        if c not in ("cacc", "td3", "hcfs", "akhcfs") or not isinstance(v, dict) or not v.get("steps_per_s_per_core"):
             continue
         h = steps_per_controller / (v["steps_per_s_per_core"] * workers * max(efficiency, 1e-9)) / 3600.0
         out["per_controller_h"][c] = round(h, 3)
         total += h
     out["total_h"] = round(total, 3)
-    out["core_h"] = round(sum(steps_per_controller / v["steps_per_s_per_core"] / 3600.0
-                              for v in throughput.values() if isinstance(v, dict) and v.get("steps_per_s_per_core")),
-                          3)
+    out["core_h"] = round(sum(steps_per_controller / throughput[c]["steps_per_s_per_core"] / 3600.0
+                              for c in out["per_controller_h"]), 3)
     return out
 
 
@@ -159,13 +188,16 @@ def bench_memory(n_runs: int = 1000, checkpoints: Sequence[int] = (100, 1000), w
 def run_all(quick: bool = False) -> dict[str, Any]:
     """Every sweep benchmark and the paper-scale projection.
 
-    Full: throughput on 10 test events x 15 scenarios per controller, parallel efficiency on 30 x 15 runs, memory
-    over 1000 runs (checkpoints 100 and 1000). ``quick`` (a smoke run, seconds per benchmark): 1 event x 15
-    scenarios, 2 x 15 runs, memory over 150 runs (checkpoints 100 and 150).
+    Full: throughput unbatched and batched on 10 test events x 15 scenarios per controller (AK-HCFS, also at depth
+    M: 2 events), parallel efficiency on 60 x 15 runs each of HCFS and AK-HCFS (a sweep long enough that the
+    workers' start-up does not dominate, as at paper scale), memory over 1000 runs (checkpoints 100 and 1000).
+    ``quick`` (a smoke run, seconds per benchmark): 1 event x 15 scenarios, 2 x 15 runs, memory over 150 runs
+    (checkpoints 100 and 150).
     """
-    ctl = [c for c in ("cacc", "td3", "hcfs", "akhcfs") if c in available()]
-    thr = bench_throughput(ctl, n_events=1 if quick else 10)
-    eff = bench_parallel_efficiency("hcfs" if "hcfs" in ctl else ctl[0], n_events=2 if quick else 30)
+    ctl = [c for c in ("cacc", "td3", "hcfs", "akhcfs", "akhcfs_depth_M") if THROUGHPUT_CASES[c][0] in available()]
+    thr = bench_throughput(ctl, n_events=1 if quick else 10, slow_events=1 if quick else 2)
+    eff_ctl = [c for c in ("hcfs", "akhcfs") if c in available()] or ctl[:1]
+    eff = bench_parallel_efficiency(eff_ctl, n_events=2 if quick else 60)
     mem = bench_memory(n_runs=150 if quick else 1000, checkpoints=(100, 150) if quick else (100, 1000))
     return {"machine": machine(), "throughput": thr, "parallel_efficiency": eff,
             "projection": project_paper_scale(thr, eff["efficiency"], workers=2), "memory": mem, "quick": quick}

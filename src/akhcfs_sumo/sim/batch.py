@@ -218,10 +218,9 @@ def run_batch(jobs: Iterable[Job], make: Callable[[Job], Controller], cfg: Confi
     layout: tuple[list[str], np.ndarray, np.ndarray, list[str]] | None = None
     while any(h is not None for h in held):
         done: list[tuple[int, int, str]] = []  # (slot, follower or 0, collision source or "")
-        for b in range(slots):  # runs with nothing to step (max_steps 0, empty event) end at once
-            if held[b] is not None and not s.active[b]:
-                done.append((b, 0, ""))
-        if s.active.any():
+        if layout is None:  # slots changed: runs with nothing to step (max_steps 0) end at once
+            done += [(b, 0, "") for b in range(slots) if held[b] is not None and not s.active[b]]
+        if not done and s.active.any():
             assert decider is not None
             decider.decide(s)
             prepare(s, lag)
@@ -241,7 +240,7 @@ def run_batch(jobs: Iterable[Job], make: Callable[[Job], Controller], cfg: Confi
                 cr = np.fromiter(map(roads.co2, read_ids), np.float64, n_read)
             else:
                 fr = cr = empty
-            finish(s, xr, vr, fr, cr, emissions, dt, length, gap_min)
+            n_done = finish(s, xr, vr, fr, cr, emissions, dt, length, gap_min)
             sumo_hit: dict[int, int | None] = {}
             if roads.ncol() > 0:
                 for collider, victim in roads.collisions():
@@ -252,13 +251,14 @@ def run_batch(jobs: Iterable[Job], make: Callable[[Job], Controller], cfg: Confi
                                 sumo_hit[b] = i
                             else:
                                 sumo_hit.setdefault(b, None)
-            for b in np.flatnonzero(s.active).tolist():
-                if s.gap_hit[b] > 0:
-                    done.append((b, int(s.gap_hit[b]), "gap"))
-                elif b in sumo_hit:
-                    done.append((b, sumo_hit[b] or 0, "sumo"))
-                elif s.k[b] >= s.end[b]:
-                    done.append((b, 0, ""))
+            if n_done or sumo_hit:
+                for b in np.flatnonzero(s.active).tolist():
+                    if s.gap_hit[b] > 0:
+                        done.append((b, int(s.gap_hit[b]), "gap"))
+                    elif b in sumo_hit:
+                        done.append((b, sumo_hit[b] or 0, "sumo"))
+                    elif s.k[b] >= s.end[b]:
+                        done.append((b, 0, ""))
         for b, follower, source in done:
             h = held[b]
             assert h is not None and decider is not None

@@ -113,15 +113,17 @@ def prepare_step(s: BatchArrays, lag: LagParams) -> None:
 
 @formula
 def finish_step(s: BatchArrays, xr: Any, vr: Any, fr: Any, cr: Any, emissions: bool, dt: float, length: float,
-                gap_min: float) -> None:
+                gap_min: float) -> int:
     """After SUMO's step: SUMO's positions ``xr`` and speeds ``vr`` (active slots' vehicles in order) written back.
 
     As the SUMO backend's read-back and :meth:`~akhcfs_sumo.sim.run.PlatoonRun.step`: the head's and the humans'
     performed accelerations are ``(v_{k+1} - v_k) / dt``, the AVs' their new lag states; fuel and CO2 (``fr``,
     ``cr``, mg/s over the step) accumulate; the step's trace row is written; ``gap_hit[b]`` is the first follower
-    whose bumper gap is at or below ``gap_min`` (0 if none).
+    whose bumper gap is at or below ``gap_min`` (0 if none). Returns how many active slots have a contact or reached
+    their last step.
     """
     j = 0
+    n_done = 0
     for b in range(s.active.shape[0]):
         if not s.active[b]:
             continue
@@ -151,4 +153,7 @@ def finish_step(s: BatchArrays, xr: Any, vr: Any, fr: Any, cr: Any, emissions: b
             if bumper_gap(s.x[b, i - 1], s.x[b, i], length) <= gap_min:
                 s.gap_hit[b] = i
                 break
+        if s.gap_hit[b] > 0 or k >= s.end[b]:
+            n_done += 1
         j += n
+    return n_done

@@ -40,8 +40,9 @@ BACKENDS = ("process", "ray")
 def make_chunks(tasks: Sequence[Task], slots: int, workers: int, solo: set[str] | None = None) -> list[list[Task]]:
     """Split tasks into the units a worker runs at once: batches of one controller configuration, or single tasks.
 
-    Runs of the same controller, options and configuration go together in chunks of up to ``4 * slots`` (fewer when
-    there are few tasks per worker, so the workers stay evenly loaded); companion windows, the tasks in ``solo``
+    Runs of the same controller, options and configuration go together in chunks of ``2 * slots`` to ``8 * slots``
+    (long chunks keep the batch full; shorter ones when there are few tasks per worker, so the workers stay evenly
+    loaded); companion windows, the tasks in ``solo``
     (those whose worker died under them once) and everything when ``slots <= 1`` run one per chunk.
     """
     solo = solo or set()
@@ -53,7 +54,7 @@ def make_chunks(tasks: Sequence[Task], slots: int, workers: int, solo: set[str] 
         else:
             groups.setdefault((t.controller, t.controller_options, t.config_hash), []).append(t)
     n_batch = sum(len(g) for g in groups.values())
-    size = max(1, min(4 * slots, -(-n_batch // (4 * max(workers, 1)))))
+    size = max(1, min(8 * slots, max(2 * slots, -(-n_batch // (2 * max(workers, 1))))))
     for g in groups.values():
         chunks += [g[i:i + size] for i in range(0, len(g), size)]
     return chunks

@@ -256,14 +256,15 @@ def batchable(task: Task) -> bool:
 def _run_batch(tasks: list[Task], slots: int, catch: bool) -> list[dict[str, Any]]:
     """Records of ``tasks`` (one controller configuration) run ``slots`` at a time in one SUMO simulation.
 
-    A run that fails on its own (its set-up, a non-finite trace) gets its ``failed`` record and the batch goes
-    on; if the batch itself fails (SUMO, a controller raising mid-step), the tasks it had not finished run again
-    one by one, each recording its own outcome.
+    Each record's ``info.wall_s`` is its share of the batch's wall time (by simulated steps). A run that fails on
+    its own (its set-up, a non-finite trace) gets its ``failed`` record and the batch goes on; if the batch itself
+    fails (SUMO, a controller raising mid-step), the tasks it had not finished run again one by one, each recording
+    its own outcome.
     """
     close_backends()  # the batch network replaces the single road in this process's simulation
     out: list[dict[str, Any]] = []
     finished: set[str] = set()
-    n_steps = sum(t.event.n_samples for t in tasks)
+    weights: list[int] = []
     t_start = time.perf_counter()
     errors: list[tuple[Task, BaseException]] = []
 
@@ -285,11 +286,14 @@ def _run_batch(tasks: list[Task], slots: int, catch: bool) -> list[dict[str, Any
                 if not catch:
                     raise
                 rec = _failed(task, exc)
-            share = (time.perf_counter() - t_start) * task.event.n_samples / max(n_steps, 1)
-            _add_info(rec, share, res.wall_s)
+            _add_info(rec, 0.0, res.wall_s)
             rec["info"]["batch_slots"] = slots
+            weights.append(res.steps + 1)
             out.append(rec)
             finished.add(task.key)
+        total, n_w = time.perf_counter() - t_start, sum(weights)
+        for rec, w in zip(out, weights, strict=True):  # the batch's wall time shared by simulated steps
+            rec["info"]["wall_s"] = round(total * w / n_w, 6)
         for task, err in errors:
             _WORKER["tasks"] += 1
             rec = _failed(task, err)
