@@ -6,11 +6,13 @@ road fit), the same records (``<out>/runs/<key>.json``, written atomically as ea
 experiment resumes where it stopped) and the same column lists. Unlike the sweep, the first failing run stops the
 experiment with its error. At the end it writes its own view of the records: the results table ``results.csv``
 (one row per follower, with the run's wall time), ``run.json`` (config, seed, code and data versions) and
-``summary.md``.
+``summary.md``. The folder's scope (``scope.json``, :mod:`akhcfs_sumo.sweep.scope`) is checked before anything runs:
+a rerun of the same scope resumes, another scope is refused unless ``force``.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,14 +29,26 @@ from akhcfs_sumo.sim.batch import DEFAULT_SLOTS
 from akhcfs_sumo.sweep.pool import Executor, Progress
 from akhcfs_sumo.sweep.results import RecordStore, experiment_table
 from akhcfs_sumo.sweep.runner import run_tasks
+from akhcfs_sumo.sweep.scope import (
+    FolderCheck,
+    Scope,
+    assignments,
+    check_folder,
+    claim_folder,
+    count_done,
+    plan_scope,
+    read_scope,
+    scenario_text,
+    short_hash,
+)
 from akhcfs_sumo.sweep.summary import experiment_summary_markdown
-from akhcfs_sumo.sweep.tasks import plan_sweep
+from akhcfs_sumo.sweep.tasks import Plan, plan_sweep
 from akhcfs_sumo.sweep.worker import WorkerSettings
 
 
 @dataclass(frozen=True)
 class ExperimentSpec:
-    """What to run: controller, scenarios, events, seed, and where to write."""
+    """What to run: controller, scenarios, events, seed, and where to write (with what the scope says of the data)."""
 
     controller: str
     scenarios: tuple[str, ...]
@@ -44,17 +58,61 @@ class ExperimentSpec:
     data_version: str
     data_path: str
     split: str
+    split_events: int | None = None
+    """how many events the split has (None: unknown), so that a subset of it is told from the whole"""
+    selection: str = ""
+    """how the events were chosen, as typed (``--events 3``); empty: the whole split"""
+    has_split: bool = True
+    """whether the data has a train/test split"""
+
+
+@dataclass(frozen=True)
+class ExperimentPreview:
+    """What :func:`run_experiment` would do (``--dry-run``): the plan, its scope, the folder, the runs done there."""
+
+    plan: Plan
+    scope: Scope
+    folder: FolderCheck
+    n_done: int
+    """runs of the plan that have a record in the folder already"""
+
+
+def plan_experiment(spec: ExperimentSpec, cfg: Config, controller_options: dict[str, Any] | None = None) -> Plan:
+    """The validated plan of an experiment (everything checked, nothing written)."""
+    name = spec.controller.strip().lower()
+    return plan_sweep([name], spec.scenarios, spec.events, [spec.seed], cfg_for=lambda _c: cfg,
+                      controller_options={name: dict(controller_options or {})}, trace_events=())
+
+
+def experiment_scope(spec: ExperimentSpec, plan: Plan) -> Scope:
+    """The scope of an experiment (what ``scope.json`` records and the folder name says)."""
+    return plan_scope(plan, "experiment", data=spec.data_path, data_version=spec.data_version, split=spec.split,
+                      has_split=spec.has_split, split_events=spec.split_events, selection=spec.selection)
+
+
+def preview_experiment(spec: ExperimentSpec, cfg: Config,
+                       controller_options: dict[str, Any] | None = None) -> ExperimentPreview:
+    """Plan an experiment and look at its folder without running or writing anything (``--dry-run``)."""
+    plan = plan_experiment(spec, cfg, controller_options)
+    scope = experiment_scope(spec, plan)
+    return ExperimentPreview(plan, scope, check_folder(spec.out_dir, scope), count_done(spec.out_dir, plan.tasks))
 
 
 def run_experiment(spec: ExperimentSpec, cfg: Config, controller_options: dict[str, Any] | None = None,
-                   progress: bool = True, batch_slots: int = DEFAULT_SLOTS) -> pd.DataFrame:
+                   progress: bool = True, batch_slots: int = DEFAULT_SLOTS, force: bool = False,
+                   new_folder: str = "--name NAME", plan: Plan | None = None) -> pd.DataFrame:
     """Run every (scenario, event) of ``spec``; resume from finished runs; write the results. Returns the table.
 
     ``batch_slots`` runs are stepped together in one SUMO simulation (1: each alone; the results are the same).
+    The folder's scope is checked first (:func:`~akhcfs_sumo.sweep.scope.claim_folder`): a folder holding runs of
+    another scope raises :class:`~akhcfs_sumo.sweep.scope.ScopeError` (its message names ``new_folder`` as the
+    way to a new folder), unless ``force``, which removes them first. ``plan``: the experiment's plan if made
+    already (:func:`plan_experiment` of the same arguments).
     """
     name = spec.controller.strip().lower()
-    plan = plan_sweep([name], spec.scenarios, spec.events, [spec.seed], cfg_for=lambda _c: cfg,
-                      controller_options={name: dict(controller_options or {})}, trace_events=())
+    plan = plan or plan_experiment(spec, cfg, controller_options)
+    scope = experiment_scope(spec, plan)
+    claim_folder(spec.out_dir, scope, force=force, new_folder=new_folder)
     store = RecordStore(spec.out_dir)
     store.prepare(("runs",))
     executor = Executor("inline", settings=WorkerSettings(batch_slots=batch_slots))
@@ -66,8 +124,8 @@ def run_experiment(spec: ExperimentSpec, cfg: Config, controller_options: dict[s
         "command": "experiment", "controller": plan.describe[name], "scenarios": list(spec.scenarios),
         "n_events": len(spec.events), "split": spec.split, "seed": spec.seed, "data": spec.data_path,
         "data_version": spec.data_version, "code_version": code_version(), "config_hash": plan.config_hash[name],
-        "config": cfg.to_dict(), "versions": versions(), "finished": now_iso(), "n_runs": len(plan.tasks),
-        "n_resumed": n_resumed,
+        "config": cfg.to_dict(), "controller_options": plan.options[name], "scope": scope.describe(),
+        "versions": versions(), "finished": now_iso(), "n_runs": len(plan.tasks), "n_resumed": n_resumed,
     }
     atomic_write_json(spec.out_dir / "run.json", record)
     atomic_write_text(spec.out_dir / "summary.md", experiment_summary_markdown(df, record))
@@ -75,7 +133,11 @@ def run_experiment(spec: ExperimentSpec, cfg: Config, controller_options: dict[s
 
 
 def compare_controllers(result_dirs: Sequence[Path]) -> pd.DataFrame:
-    """One row per (controller, followers): runs, collisions and AV means, from experiment result folders."""
+    """One row per (controller, followers): runs, collisions and AV means, from experiment result folders.
+
+    Where the folders' scopes differ (events, data, split, seeds, configuration, options, scenarios), the lines of
+    :func:`scope_warnings` are in ``df.attrs["scope_warnings"]`` (the table is built all the same).
+    """
     rows = []
     for d in result_dirs:
         p = Path(d) / "results.csv"
@@ -97,4 +159,76 @@ def compare_controllers(result_dirs: Sequence[Path]) -> pd.DataFrame:
                 "min_gap_av": av["min_gap"].min(),
             })
     out = pd.DataFrame(rows)
-    return out.sort_values(["followers", "controller"]).reset_index(drop=True) if len(out) else out
+    out = out.sort_values(["followers", "controller"]).reset_index(drop=True) if len(out) else out
+    out.attrs["scope_warnings"] = scope_warnings(result_dirs)
+    return out
+
+
+COMPARE_ELEMENTS = ("data", "split", "events", "seeds", "config", "controller options", "step limit", "scenarios")
+"""The scope elements ``akhcfs compare`` checks across folders (the controllers, and with them their
+configuration hashes, are what a comparison varies)."""
+
+
+def _element_values(s: Scope, ids_known: bool) -> dict[str, tuple[str, str]]:
+    """Each element of :data:`COMPARE_ELEMENTS` of a scope: (what is compared, how it is shown).
+
+    Missing where the scope does not record it. ``ids_known``: every folder records its event ids (then they are
+    compared too).
+    """
+    v: dict[str, tuple[str, str]] = {"seeds": (",".join(map(str, s.seeds)),) * 2,
+                                     "scenarios": (",".join(s.scenarios), scenario_text(s.scenarios))}
+    if s.data_version:
+        v["data"] = (s.data_version, s.data_text())
+    if s.n_recorded and s.split:
+        v["split"] = (s.split, s.split)
+    ids = f", ids {short_hash(s.event_ids)}" if ids_known and s.event_ids is not None else ""
+    v["events"] = (f"{s.n_recorded} recorded + {s.n_stress} stress{ids}", s.events_text())
+    if s.config_changes is not None:
+        v["config"] = (json.dumps(s.merged_changes(), sort_keys=True, default=str), s.config_text())
+    if s.legacy is None or s.command == "evaluate":
+        v["step limit"] = (str(s.max_steps or "none"),) * 2
+    return v
+
+
+def scope_warnings(result_dirs: Sequence[str | Path]) -> list[str]:
+    """One line per scope element that differs between result folders (``akhcfs compare``); empty if none.
+
+    Controller options are compared between folders of the same controller only. A folder without any recorded
+    scope gets a line saying its scope is not checked.
+    """
+    scopes: list[tuple[str, Scope]] = []
+    lines: list[str] = []
+    for d in result_dirs:
+        s = read_scope(d)
+        if s is None:
+            lines.append(f"warning: {d} records no scope (no scope.json, run.json or sweep.json); it is not checked")
+        else:
+            scopes.append((str(d), s))
+    ids_known = all(s.event_ids is not None for _, s in scopes)
+    for element in COMPARE_ELEMENTS:
+        if element == "controller options":
+            by_ctl: dict[str, dict[str, list[str]]] = {}
+            for d, s in scopes:
+                if s.controller_options is None:
+                    continue
+                for c in s.controllers:
+                    o = (s.controller_options or {}).get(c) or {}
+                    by_ctl.setdefault(c, {}).setdefault(assignments(o) if o else "none", []).append(d)
+            for c, groups in by_ctl.items():
+                if len(groups) > 1:
+                    lines.append(f"warning: the folders differ in {c}'s controller options: "
+                                 + "; ".join(f"{v} in {', '.join(ds)}" for v, ds in groups.items()))
+            continue
+        values: dict[str, tuple[str, list[str]]] = {}
+        for d, s in scopes:
+            kt = _element_values(s, ids_known).get(element)
+            if kt is not None:
+                values.setdefault(kt[0], (kt[1], []))[1].append(d)
+        if len(values) > 1:
+            shown = [t for t, _ in values.values()]
+            if len(set(shown)) < len(shown):  # the same words for different values: show what differs
+                shown = [f"{t} ({k})" for k, (t, _) in values.items()]
+            lines.append(f"warning: the folders differ in {element}: "
+                         + "; ".join(f"{t} in {', '.join(ds)}" for t, (_, ds) in zip(shown, values.values(),
+                                                                                     strict=True)))
+    return lines

@@ -124,8 +124,14 @@ def add_evaluate_parser(sub: Any) -> argparse.ArgumentParser:
                    help="process (multiprocessing) or ray (joins RAY_ADDRESS when set, else a local Ray)")
     e.add_argument("--stress", action="store_true", help="also run the synthetic stress events (akhcfs_sumo.stress)")
     e.add_argument("--stress-only", action="store_true", help="run only the stress events")
-    e.add_argument("--name", default="evaluation", help="results folder name (experiments/results/<name>)")
+    e.add_argument("--name", default=None,
+                   help="results folder name (default 'evaluation', plus suffixes saying any other scope: "
+                        "evaluation_3ev for --events 3, ...; docs/sweep.md)")
     e.add_argument("--out", default=None, help="results folder (default experiments/results/<name>)")
+    e.add_argument("--force", action="store_true",
+                   help="replace the runs of the folder even if it holds another scope (they are deleted)")
+    e.add_argument("--dry-run", action="store_true",
+                   help="print the plan (runs, how many are done already, the folder, the scope) and exit")
     e.add_argument("--max-steps", type=int, default=None, help="stop every run after N steps (smoke tests)")
     e.add_argument("--max-tasks-per-child", type=int, default=1000, help="recycle a worker after N runs (0: never)")
     e.add_argument("--no-retry-failed", action="store_true", help="do not retry runs an earlier sweep recorded "
@@ -171,8 +177,14 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--split", default="test", help="train, test or all")
     e.add_argument("--events", type=int, default=None, metavar="N", help="only the first N events of the split")
     e.add_argument("--event-id", action="append", default=None, metavar="ID", help="run only this event (repeat)")
-    e.add_argument("--name", default=None, help="results folder name (default <controller>_<scenario>)")
+    e.add_argument("--name", default=None,
+                   help="results folder name (default <controller>_<scenario>, plus suffixes saying any other "
+                        "scope: cacc_HAAA_3ev for --events 3, cacc_HAAA_mine for --data mine.csv, ...; README)")
     e.add_argument("--out", default=None, help="results folder (default experiments/results/<name>)")
+    e.add_argument("--force", action="store_true",
+                   help="replace the runs of the folder even if it holds another scope (they are deleted)")
+    e.add_argument("--dry-run", action="store_true",
+                   help="print the plan (runs, how many are done already, the folder, the scope) and exit")
     e.add_argument("--controller-set", action="append", default=[], metavar="KEY=VALUE",
                    help="controller option, e.g. --controller-set horizon=20 for akhcfs (repeatable)")
     e.add_argument("--batch", type=int, default=BATCH_SLOTS, metavar="B",

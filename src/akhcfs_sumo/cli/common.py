@@ -1,8 +1,14 @@
-"""What the command modules of :mod:`akhcfs_sumo.cli` share: the provenance name of the shipped data, name checks."""
+"""What the command modules of :mod:`akhcfs_sumo.cli` share.
+
+The provenance name of the shipped data, name checks, and how a run's events and folder are described in its scope
+(:mod:`akhcfs_sumo.sweep.scope`).
+"""
 
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
+from pathlib import Path
 
 from akhcfs_sumo.data.events import Catalogue
 from akhcfs_sumo.errors import UserError
@@ -27,3 +33,46 @@ def effective_split(cat: Catalogue, split: str, data: str | None) -> str:
           f"(--split {split} does not apply; --split all says so)", file=sys.stderr)
     return "all"
 
+
+def data_label(data: str | None) -> str:
+    """How the data is named in a result's provenance and scope.
+
+    :data:`DEFAULT_DATA` for the shipped catalogue (however the path is spelled), else the path as given.
+    """
+    if not data:
+        return DEFAULT_DATA
+    try:
+        if Path(data).resolve() == DEFAULT_CATALOGUE.resolve():
+            return DEFAULT_DATA
+    except OSError:
+        pass
+    return data
+
+
+def split_size(cat: Catalogue, split: str) -> int:
+    """How many events the split of ``cat`` has (``all``: every event)."""
+    return len(cat) if split == "all" else len(cat.subset(split))
+
+
+def event_selection(events: int | None, event_ids: Sequence[str] | None) -> str:
+    """How the events were chosen, as typed: ``--events 3``, ``--event-id X``, ``--event-id x5`` (empty: all)."""
+    parts = []
+    if event_ids:
+        ids = list(dict.fromkeys(event_ids))
+        parts.append(" ".join(f"--event-id {i}" for i in ids) if len(ids) <= 2 else f"--event-id x{len(ids)}")
+    if events is not None:
+        parts.append(f"--events {events}")
+    return " ".join(parts)
+
+
+def new_folder_hint(name_given: bool, out_given: bool, suggested: str, folder: Path) -> str:
+    """How a refusal names the way to a new folder.
+
+    ``another --out`` where the folder came from ``--out``, ``--name <the scoped default name>`` where ``--name``
+    named a folder other than that, else ``--name NAME``.
+    """
+    if out_given:
+        return "another --out"
+    if name_given and suggested != folder.name:
+        return f"--name {suggested}"
+    return "--name NAME"

@@ -1,5 +1,7 @@
 """``akhcfs evaluate``: the paper-scale evaluation sweep (:func:`akhcfs_sumo.sweep.run_sweep`).
 
+The results folder holds one scope (:mod:`akhcfs_sumo.sweep.scope`).
+
 The parser of the command is :func:`akhcfs_sumo.cli.add_evaluate_parser`.
 """
 
@@ -10,16 +12,34 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from akhcfs_sumo.cli.common import DEFAULT_DATA, effective_split
+from akhcfs_sumo.cli.common import (
+    data_label,
+    effective_split,
+    event_selection,
+    new_folder_hint,
+    split_size,
+)
 from akhcfs_sumo.config import build_config
 from akhcfs_sumo.controllers import available
 from akhcfs_sumo.data.build import load_data
 from akhcfs_sumo.errors import ConfigError
 from akhcfs_sumo.paths import RESULTS_DIR
-from akhcfs_sumo.scenarios import expand_scenarios
+from akhcfs_sumo.scenarios import expand_scenarios, mixed_scenarios
 from akhcfs_sumo.stress import stress_events
-from akhcfs_sumo.sweep import SweepError, run_sweep, select_events
+from akhcfs_sumo.sweep import SweepError, check_writable, plan_sweep, run_sweep, select_events
+from akhcfs_sumo.sweep.scope import (
+    check_folder,
+    claim_folder,
+    count_done,
+    dry_run_lines,
+    plan_scope,
+    scenario_label,
+    scoped_name,
+)
 from akhcfs_sumo.sweep.tasks import import_plugins
+
+DEFAULT_CONTROLLERS = ["td3", "hcfs", "akhcfs", "cacc"]
+"""The controllers of ``akhcfs evaluate`` by default (its ``--controllers``): the default name leaves them out."""
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -46,9 +66,14 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """``akhcfs evaluate``: validate everything, run the sweep, print the summary; 1 if runs failed."""
+    """``akhcfs evaluate``: validate everything, run the sweep, print the summary; 1 if runs failed.
+
+    The default folder name is ``evaluation`` plus the scope's suffixes (:func:`~akhcfs_sumo.sweep.scope.
+    scoped_name`; controllers and scenarios other than the defaults come first); a folder holding runs of another
+    scope is refused unless ``--force``. ``--dry-run`` prints the plan and exits.
+    """
     name = args.name
-    if not name or any(c in name for c in "/\\") or name.startswith("."):
+    if name is not None and (not name or any(c in name for c in "/\\") or name.startswith(".")):
         raise SweepError(f"--name {name!r}: must be a plain folder name")
     if args.workers < 1:
         raise SweepError(f"--workers must be >= 1, got {args.workers}")
@@ -66,23 +91,47 @@ def run(args: argparse.Namespace) -> int:
     cfgs = {c: build_config(c, args.config, args.overrides) for c in controllers}
     events: list[Any] = []
     data_info: dict[str, Any] = {}
+    data_scope: dict[str, Any] = {"data": "", "data_version": None, "split": None}
     if not args.stress_only:
         cat = load_data(args.data)
         split = effective_split(cat, args.split, args.data)
         events = select_events(cat, split, args.events, args.event_id)
-        data_info = {"data": args.data or DEFAULT_DATA,
+        data_info = {"data": data_label(args.data),
                      "data_version": cat.data_version, "split": split, "n_events_selected": len(events)}
+        data_scope = {"data": data_label(args.data), "data_version": cat.data_version, "split": split,
+                      "has_split": bool(cat.split_of), "split_events": split_size(cat, split),
+                      "selection": event_selection(args.events, args.event_id)}
     if args.stress or args.stress_only:
         events += stress_events(cfgs[controllers[0]].sim.dt)
         data_info["stress"] = True
+    plan = plan_sweep(controllers, scenarios, events, seeds, cfg_for=cfgs.__getitem__, plugins=args.plugin,
+                      max_steps=args.max_steps)
+    scope = plan_scope(plan, "evaluate", **data_scope)
+    base = "_".join(["evaluation"] + (["-".join(plan.controllers)] if plan.controllers != DEFAULT_CONTROLLERS else [])
+                    + ([scenario_label(plan.scenarios)] if plan.scenarios != mixed_scenarios(4) else []))
+    default_name = scoped_name(base, scope)
+    name = name or default_name
     out = Path(args.out) if args.out else RESULTS_DIR / name
+    hint = new_folder_hint(args.name is not None, args.out is not None, default_name, out)
+    retry_failed = not args.no_retry_failed
+    if args.dry_run:
+        what = " x ".join(f"{n} {w}{'s' * (n != 1)}" for n, w in (
+            (len(plan.controllers), "controller"), (len(plan.scenarios), "scenario"), (len(events), "event"),
+            (len(plan.seeds), "seed")))
+        print("\n".join(dry_run_lines("evaluate", len(plan.tasks), what + ", then the collisions' companion windows",
+                                     count_done(out, plan.tasks, retry_failed), check_folder(out, scope), scope,
+                                     args.force, hint)))
+        return 0
+    check_writable(out)
+    claim_folder(out, scope, force=args.force, new_folder=hint)
     df = run_sweep(controllers, scenarios, events, seeds, out, workers=args.workers, backend=args.backend,
                    cfg_for=cfgs.__getitem__, progress=not args.no_progress, plugins=args.plugin,
-                   max_steps=args.max_steps, retry_failed=not args.no_retry_failed,
+                   max_steps=args.max_steps, retry_failed=retry_failed,
                    max_tasks_per_child=args.max_tasks_per_child or None, companions=not args.no_cases,
                    data_info=data_info, batch_slots=args.batch)
     s = df.attrs["summary"]
-    print(f"\nevaluate: {s['n_ok']} of {s['n_tasks']} runs finished ({s['n_resumed']} resumed), "
+    reused = f" ({s['n_resumed']} reused from {out}, {s['n_tasks'] - s['n_resumed']} run now)" if s["n_resumed"] else ""
+    print(f"\nevaluate: {s['n_ok']} of {s['n_tasks']} runs finished{reused}, "
           f"{s['n_collision_runs']} with a collision, {s['n_failed']} failed; {s['wall_s']:.1f} s; results in "
           f"{out}/results.csv; report: akhcfs report --name {name}" + ("" if not args.out else f" --results {out}"))
     if s["n_failed"]:

@@ -3,24 +3,44 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import sys
 from pathlib import Path
 
-from akhcfs_sumo.cli.common import DEFAULT_DATA, effective_split, plain_name
+from akhcfs_sumo.cli.common import (
+    data_label,
+    effective_split,
+    event_selection,
+    new_folder_hint,
+    plain_name,
+    split_size,
+)
 from akhcfs_sumo.config import build_config, parse_override
 from akhcfs_sumo.controllers import available
 from akhcfs_sumo.data.build import load_data
 from akhcfs_sumo.errors import ConfigError
-from akhcfs_sumo.experiment import ExperimentSpec, compare_controllers, run_experiment
+from akhcfs_sumo.experiment import (
+    ExperimentSpec,
+    compare_controllers,
+    experiment_scope,
+    plan_experiment,
+    run_experiment,
+)
 from akhcfs_sumo.io import atomic_write_text
 from akhcfs_sumo.paths import RESULTS_DIR
 from akhcfs_sumo.scenarios import expand_scenarios
 from akhcfs_sumo.sweep import select_events
+from akhcfs_sumo.sweep.scope import check_folder, count_done, dry_run_lines, scenario_label, scoped_name
 from akhcfs_sumo.sweep.summary import format_table, summary_table
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run a controller on every event of a split in the given scenarios."""
+    """Run a controller on every event of a split in the given scenarios (``--dry-run``: only say what would run).
+
+    The default folder name says the scope (:func:`~akhcfs_sumo.sweep.scope.scoped_name`); a folder holding runs
+    of another scope is refused unless ``--force``.
+    """
     scenarios = expand_scenarios(args.scenario, n_followers=args.followers)
     controller = args.controller.lower()
     if controller not in available():
@@ -29,11 +49,6 @@ def run(args: argparse.Namespace) -> int:
     cat = load_data(args.data)
     split = effective_split(cat, args.split, args.data)
     events = select_events(cat, split, args.events, args.event_id)
-    name = args.name or f"{controller}_{'-'.join(scenarios) if len(scenarios) < 4 else 'all'}"
-    plain_name(name)
-    out = Path(args.out) if args.out else RESULTS_DIR / name
-    spec = ExperimentSpec(controller, tuple(scenarios), tuple(events), args.seed or 0, out, cat.data_version,
-                          args.data or DEFAULT_DATA, split)
     options = {}
     for text in args.controller_set:
         keys, value = parse_override(text)
@@ -42,8 +57,25 @@ def run(args: argparse.Namespace) -> int:
         options[keys[0]] = tuple(value) if isinstance(value, list) else value
     if not 1 <= args.batch <= 64:
         raise ConfigError(f"--batch must be 1..64, got {args.batch}")
+    if args.name is not None:
+        plain_name(args.name)
+    spec = ExperimentSpec(controller, tuple(scenarios), tuple(events), args.seed or 0, Path("."), cat.data_version,
+                          data_label(args.data), split, split_events=split_size(cat, split),
+                          selection=event_selection(args.events, args.event_id), has_split=bool(cat.split_of))
+    plan = plan_experiment(spec, cfg, options)
+    scope = experiment_scope(spec, plan)
+    default_name = scoped_name(f"{controller}_{scenario_label(scenarios)}", scope)
+    name = plain_name(args.name or default_name)
+    out = Path(args.out) if args.out else RESULTS_DIR / name
+    spec = dataclasses.replace(spec, out_dir=out)
+    hint = new_folder_hint(args.name is not None, args.out is not None, default_name, out)
+    if args.dry_run:
+        what = f"{len(scenarios)} scenario{'s' * (len(scenarios) != 1)} x {len(events)} event{'s' * (len(events) != 1)}"
+        print("\n".join(dry_run_lines("experiment", len(plan.tasks), what, count_done(out, plan.tasks),
+                                     check_folder(out, scope), scope, args.force, hint)))
+        return 0
     df = run_experiment(spec, cfg, controller_options=options, progress=not args.no_progress,
-                        batch_slots=args.batch)
+                        batch_slots=args.batch, force=args.force, new_folder=hint, plan=plan)
     tab = summary_table(df)
     n_runs = df.drop_duplicates(["scenario", "event_id"]).shape[0]
     n_reused = int(json.loads((out / "run.json").read_text()).get("n_resumed", 0))
@@ -55,8 +87,13 @@ def run(args: argparse.Namespace) -> int:
 
 
 def compare(args: argparse.Namespace) -> int:
-    """Compare controllers from experiment result folders; print and optionally write a Markdown table."""
+    """Compare controllers from experiment result folders; print and optionally write a Markdown table.
+
+    One warning line on stderr per scope element in which the folders differ (the table is printed all the same).
+    """
     tab = compare_controllers([Path(p) for p in args.results])
+    for line in tab.attrs.get("scope_warnings", []):
+        print(f"akhcfs compare: {line}", file=sys.stderr)
     text = format_table(tab)
     print(text)
     if args.out:

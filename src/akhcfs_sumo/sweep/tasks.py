@@ -43,7 +43,7 @@ class Task:
         controller: registered controller name.
         controller_options: keyword options of :func:`~akhcfs_sumo.controllers.make_controller`.
         cfg: the run's configuration.
-        config_hash: hash of the configuration and the controller's description.
+        config_hash: hash of the configuration, the controller's description and its options (if any).
         scenario: H/A string.
         event: the leader event.
         seed: the run's seed.
@@ -84,7 +84,7 @@ class Plan:
     cfgs: dict[str, Config]
     """per controller, its configuration"""
     config_hash: dict[str, str]
-    """per controller, the hash of its configuration and description (part of every key)"""
+    """per controller, the hash of its configuration, description and options (part of every key)"""
     describe: dict[str, Any]
     """per controller, ``Controller.describe()``"""
     options: dict[str, dict[str, Any]]
@@ -219,7 +219,10 @@ def plan_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Seq
         ctl = make_controller(c, cfg, **options[c])
         describe[c] = ctl.describe()
         cfgs[c] = cfg
-        chash[c] = config_hash({"config": cfg.to_dict(), "controller": describe[c]})
+        hashed: dict[str, Any] = {"config": cfg.to_dict(), "controller": describe[c]}
+        if options[c]:  # only then: the keys of runs without options are those of earlier versions
+            hashed["options"] = dict(sorted(options[c].items()))
+        chash[c] = config_hash(hashed)
         bad_dt = [e.event_id for e in events if abs(e.dt - cfg.sim.dt) > 1e-12]
         if bad_dt:
             raise DataError(f"event {bad_dt[0]} is sampled at {events[ids.index(bad_dt[0])].dt} s but sim.dt is "
