@@ -40,11 +40,14 @@ def test_sumo_gui_binary_missing(monkeypatch):
         cosim.sumo_binary(True)
 
 
-def test_sumo_failure_mid_run_keeps_finished_runs_and_resumes(monkeypatch, capsys, tmp_path):
+@pytest.mark.parametrize("batch", [1, 8])
+def test_sumo_failure_mid_run_keeps_finished_runs_and_resumes(monkeypatch, capsys, tmp_path, batch):
+    """Alone (SUMO fails in the second run) and batched (SUMO fails once some runs have ended)."""
+    from akhcfs_sumo.sim.batch import _Roads
     from akhcfs_sumo.sim.cosim import SumoPlatoon
 
     out = tmp_path / "exp"
-    real_step = SumoPlatoon.step
+    real_step, real_advance = SumoPlatoon.step, _Roads.advance
     calls = {"n": 0}
 
     def failing_step(self, state, head_v_next, v_next):
@@ -53,8 +56,16 @@ def test_sumo_failure_mid_run_keeps_finished_runs_and_resumes(monkeypatch, capsy
             raise SumoError(f"SUMO failed at step {state.k}: injected fault")
         return real_step(self, state, head_v_next, v_next)
 
+    def failing_advance(self):
+        calls["n"] += 1
+        if calls["n"] > 350:  # the shortest of the first 3 events (322 steps) has ended by then
+            raise SumoError("SUMO failed in a batch step: injected fault")
+        return real_advance(self)
+
     monkeypatch.setattr(SumoPlatoon, "step", failing_step)
-    args = ["experiment", "--scenario", "HAAA", "--events", "3", "--out", str(out), "--no-progress"]
+    monkeypatch.setattr(_Roads, "advance", failing_advance)
+    args = ["experiment", "--scenario", "HAAA", "--events", "3", "--out", str(out), "--no-progress",
+            "--batch", str(batch)]
     code = main(args)
     err = capsys.readouterr().err
     assert code == 2 and "injected fault" in err
@@ -62,6 +73,7 @@ def test_sumo_failure_mid_run_keeps_finished_runs_and_resumes(monkeypatch, capsy
     records = list((out / "runs").glob("*.json"))
     assert len(records) >= 1 and all(json.loads(p.read_text())["rows"] for p in records)
     monkeypatch.setattr(SumoPlatoon, "step", real_step)
+    monkeypatch.setattr(_Roads, "advance", real_advance)
     assert main(args) == 0
     assert json.loads((out / "run.json").read_text())["n_resumed"] == len(records)
     assert len(pd.read_csv(out / "results.csv")) == 3 * 4

@@ -197,7 +197,7 @@ def test_installed_wheel_runs_an_experiment_outside_the_checkout(build):
     shipped = sorted(p.relative_to(installed) for p in installed.rglob("*") if p.is_file())
     proc = _run([str(venv / "bin" / "akhcfs"), "experiment", "--scenario", "HAAA", "--controller", "cacc",
                  "--events", "2"], cwd=work, env=env)
-    out = work / "experiments" / "results" / "cacc_HAAA"
+    out = work / "experiments" / "results" / "cacc_HAAA_2ev"  # --events 2: the scope is in the name
     assert str(purelib) not in proc.stdout, proc.stdout
     df = pd.read_csv(out / "results.csv")
     assert df["event_id"].nunique() == 2 and set(df["scenario"]) == {"HAAA"} and len(df) == 2 * 4

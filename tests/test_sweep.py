@@ -24,7 +24,9 @@ from akhcfs_sumo.cli import add_evaluate_parser
 from akhcfs_sumo.cli.evaluate import parse_seeds
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers import make_controller
+from akhcfs_sumo.data.events import load_catalogue
 from akhcfs_sumo.errors import ConfigError, ScenarioError, UserError
+from akhcfs_sumo.paths import DEFAULT_CATALOGUE
 from akhcfs_sumo.sim.model import ModelBackend
 from akhcfs_sumo.sim.run import RunResult, Trace, run_event
 from akhcfs_sumo.stress import braking_event
@@ -69,6 +71,14 @@ PLUGIN = textwrap.dedent('''
                 raise RuntimeError("injected failure at step 10")
             return super().act(state, ego)
 
+    @register("hang")
+    class Hang(_OnAAAA):
+        name = "hang"
+        def act(self, state, ego):
+            if self.scenario == "AAAA" and state.k == 10:
+                time.sleep(3600)
+            return super().act(state, ego)
+
     @register("suicide")
     class Suicide(_OnAAAA):
         name = "suicide"
@@ -84,12 +94,12 @@ DRIVER = textwrap.dedent('''
     from akhcfs_sumo.paths import DEFAULT_CATALOGUE
     from akhcfs_sumo.sweep import run_sweep
     if __name__ == "__main__":
-        out, workers, controllers, n_events, backend = sys.argv[1:6]
+        out, workers, controllers, n_events, backend, batch = sys.argv[1:7]
         evs = list(load_catalogue(DEFAULT_CATALOGUE).subset("test"))[:int(n_events)]
         try:
             df = run_sweep(controllers.split(","), ["HAAA", "AAAA"], evs, [0], out, workers=int(workers),
                            backend=backend, progress=False, plugins=["sweep_test_plugin"], max_steps=150,
-                           max_attempts=2, poll_s=0.5)
+                           max_attempts=2, poll_s=0.5, batch_slots=int(batch))
         except KeyboardInterrupt:
             sys.exit(130)
         print(df.attrs["summary"])
@@ -275,10 +285,12 @@ def plugin_dir(tmp_path_factory):
 
 
 def start(plugin_dir: Path, out: Path, workers: int = 2, controllers: str = "slow_cacc", n_events: int = 6,
-          backend: str = "process") -> subprocess.Popen:
+          backend: str = "process", batch: int = 1) -> subprocess.Popen:
+    """The driver in a subprocess; ``batch`` 1 (the default) keeps one record per finished run as it happens (the
+    interruption tests stop the sweep part-way), a larger one runs the chunks batched."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(plugin_dir), os.environ.get("PYTHONPATH", "")]))
     return subprocess.Popen([PY, str(plugin_dir / "driver.py"), str(out), str(workers), controllers, str(n_events),
-                             backend], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                             backend, str(batch)], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
 def wait_records(out: Path, n: int, timeout: float = 90.0) -> None:
@@ -362,7 +374,7 @@ def test_interrupted_parent_then_resume_equals_uninterrupted(plugin_dir, referen
 @pytest.mark.slow
 def test_failures_are_recorded_and_the_sweep_goes_on(plugin_dir, tmp_path):
     out = tmp_path / "sw"
-    p = start(plugin_dir, out, controllers="boom,suicide,cacc", n_events=2)
+    p = start(plugin_dir, out, controllers="boom,suicide,cacc", n_events=2, batch=32)
     log, _ = p.communicate(timeout=240)
     assert p.returncode == 0, log
     failed = pd.read_csv(out / "failed.csv")
@@ -446,3 +458,19 @@ def test_experiment_is_the_sweep_with_one_controller(tmp_path, catalogue):
     cols = [c for c in EXPERIMENT_COLUMNS if c != "wall_s"]
     pd.testing.assert_frame_equal(exp[cols], sw[cols].sort_values(["scenario", "event_id", "follower"],
                                                                   kind="stable").reset_index(drop=True))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("batch", [1, 32])
+def test_a_hung_run_times_out_is_recorded_as_failed_and_the_sweep_goes_on(plugin_dir, tmp_path, batch):
+    """A controller that never returns in one scenario: that run fails with its reason, every other run is kept."""
+    evs = list(load_catalogue(DEFAULT_CATALOGUE).subset("test"))[:3]
+    t0 = time.perf_counter()
+    df = run_sweep(["hang"], ["HAAA", "AAAA"], evs, [0], tmp_path / "o", workers=2, progress=False,
+                   plugins=["sweep_test_plugin"], max_steps=60, poll_s=0.5, batch_slots=batch, run_timeout_s=4.0,
+                   companions=False)
+    s = df.attrs["summary"]
+    assert s["n_tasks"] == 6 and s["n_ok"] == 3 and s["n_failed"] == 3, s
+    failed = pd.read_csv(tmp_path / "o" / "failed.csv")
+    assert set(failed["scenario"]) == {"AAAA"} and failed["reason"].str.contains("timed out").all()
+    assert time.perf_counter() - t0 < 120

@@ -45,7 +45,7 @@ def test_walkthrough_commands_run_as_documented(tmp_path: Path):
         proc = subprocess.run(["bash", "-c", in_temp_folder(cmd)], cwd=tmp_path, capture_output=True, text=True,
                               timeout=900)
         assert proc.returncode == 0, (cmd, proc.stdout[-1500:], proc.stderr[-1500:])
-    assert (RESULTS_DIR / "cacc_HAAA" / "results.csv").is_file()
+    assert (RESULTS_DIR / "cacc_HAAA_3ev" / "results.csv").is_file()  # EVENTS=3: the scope is in the name
     for f in ("checkpoint.pt", "learning_curve.png", "train_log.csv", "train.json"):
         assert (tmp_path / "runs" / "walkthrough" / f).is_file(), f
     report = RESULTS_DIR / "walkthrough" / "report.md"

@@ -85,7 +85,7 @@ class _Roads:
         lib = self.ls
         self.setspeed, self.pos, self.spd = lib.vehicle.setSpeed, lib.vehicle.getLanePosition, lib.vehicle.getSpeed
         self.fuel, self.co2 = lib.vehicle.getFuelConsumption, lib.vehicle.getCO2Emission
-        self.step = lib.simulationStep
+        self._step = lib.simulationStep
         self.ncol = lib.simulation.getCollidingVehiclesNumber
         try:  # the SWIG functions themselves: one Python frame less per call
             from libsumo import _libsumo as raw
@@ -116,6 +116,13 @@ class _Roads:
         except Exception as exc:
             raise SumoError(f"SUMO refused to insert the platoon: {exc}") from None
         return sids
+
+    def advance(self) -> None:
+        """One ``simulationStep`` of every road; SumoError if SUMO fails."""
+        try:
+            self._step()
+        except Exception as exc:
+            raise SumoError(f"SUMO failed in a batch step: {exc}") from None
 
     def remove(self, sids: list[str]) -> None:
         """Take a platoon off its road (immediately: the road is free for the next run in the same step)."""
@@ -228,10 +235,7 @@ def run_batch(jobs: Iterable[Job], make: Callable[[Job], Controller], cfg: Confi
                 layout = _layout(s, held)
             set_ids, set_b, set_i, read_ids = layout
             deque(map(roads.setspeed, set_ids, s.v_next[set_b, set_i].tolist()), maxlen=0)
-            try:
-                roads.step()
-            except Exception as exc:
-                raise SumoError(f"SUMO failed in a batch step: {exc}") from None
+            roads.advance()
             n_read = len(read_ids)
             xr = np.fromiter(map(roads.pos, read_ids), np.float64, n_read)
             vr = np.fromiter(map(roads.spd, read_ids), np.float64, n_read)
@@ -349,7 +353,7 @@ def run_floor_batch(jobs: list[Job], cfg: Config, slots: int = DEFAULT_SLOTS) ->
         for b, h in enumerate(held):
             if h is not None:
                 setspeed(h[0][0], h[1][k[b]])
-        roads.step()
+        roads.advance()
         for b, h in enumerate(held):
             if h is not None:
                 k[b] += 1

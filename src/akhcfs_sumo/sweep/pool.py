@@ -40,7 +40,7 @@ BACKENDS = ("process", "ray")
 def make_chunks(tasks: Sequence[Task], slots: int, workers: int, solo: set[str] | None = None) -> list[list[Task]]:
     """Split tasks into the units a worker runs at once: batches of one controller configuration, or single tasks.
 
-    Runs of the same controller, options and configuration go together in chunks of ``2 * slots`` to ``8 * slots``
+    Runs of the same controller, options and configuration go together in chunks of ``2 * slots`` to ``4 * slots``
     (long chunks keep the batch full; shorter ones when there are few tasks per worker, so the workers stay evenly
     loaded); companion windows, the tasks in ``solo``
     (those whose worker died under them once) and everything when ``slots <= 1`` run one per chunk.
@@ -54,7 +54,7 @@ def make_chunks(tasks: Sequence[Task], slots: int, workers: int, solo: set[str] 
         else:
             groups.setdefault((t.controller, t.controller_options, t.config_hash), []).append(t)
     n_batch = sum(len(g) for g in groups.values())
-    size = max(1, min(8 * slots, max(2 * slots, -(-n_batch // (2 * max(workers, 1))))))
+    size = max(1, min(4 * slots, max(2 * slots, -(-n_batch // (2 * max(workers, 1))))))
     for g in groups.values():
         chunks += [g[i:i + size] for i in range(0, len(g), size)]
     return chunks
@@ -92,6 +92,34 @@ def _dead_inflight(inflight: Path | None) -> dict[int, str]:
             except OSError:
                 out[pid] = ""
             p.unlink(missing_ok=True)
+    return out
+
+
+def _kill_hung(inflight: Path | None, settings: WorkerSettings) -> dict[int, tuple[list[str], float]]:
+    """Kill the workers whose in-flight note has not changed for longer than their limit: pid -> (keys, limit).
+
+    A note is refreshed whenever a run of the worker's chunk finishes; the limit is ``run_timeout_s`` for a single
+    run and ``run_timeout_s`` times the runs stepped together for a batch (each of them progresses at that rate).
+    """
+    out: dict[int, tuple[list[str], float]] = {}
+    if inflight is None or settings.run_timeout_s is None or not inflight.is_dir():
+        return out
+    now = time.time()
+    for p in inflight.iterdir():
+        if not p.name.isdigit():
+            continue
+        try:
+            keys = [k for k in p.read_text().splitlines() if k]
+            age = now - p.stat().st_mtime
+        except OSError:
+            continue
+        limit = settings.run_timeout_s * (min(settings.batch_slots, len(keys)) if len(keys) > 1 else 1)
+        if keys and age > limit and _alive(int(p.name)):
+            try:
+                os.kill(int(p.name), signal.SIGKILL)
+            except OSError:
+                continue
+            out[int(p.name)] = (keys, limit)
     return out
 
 
@@ -228,6 +256,7 @@ def run_pool(tasks: Sequence[Task], *, backend: str, workers: int, settings: Wor
     pending: dict[str, Task] = {t.key: t for t in tasks}
     attempts: Counter[str] = Counter()
     solo: set[str] = set()
+    timed_out: dict[str, float] = {}  # key of a single run whose worker was killed as hung -> the limit [s]
     barren = 0
     inflight = Path(settings.inflight_dir) if settings.inflight_dir else None
     while pending:
@@ -244,7 +273,7 @@ def run_pool(tasks: Sequence[Task], *, backend: str, workers: int, settings: Wor
             chunks = make_chunks(list(pending.values()), settings.batch_slots, workers, solo)
             it = pool.imap_unordered(execute_chunk, chunks, chunksize=1)
             got = 0
-            last_check = time.monotonic()
+            last_check = last_progress = time.monotonic()
             while got < len(chunks):
                 try:
                     recs = it.next(timeout=poll_s)
@@ -254,6 +283,7 @@ def run_pool(tasks: Sequence[Task], *, backend: str, workers: int, settings: Wor
                     recs = None
                 if recs is not None:
                     got += 1
+                    last_progress = time.monotonic()
                     if isinstance(recs, BaseException) or not isinstance(recs, list):  # Ray: a lost task
                         crashed.append(f"worker error: {one_line(recs, 200)}")
                         time.sleep(0.2)  # let the dead process be reaped before looking at the notes
@@ -267,6 +297,20 @@ def run_pool(tasks: Sequence[Task], *, backend: str, workers: int, settings: Wor
                     if time.monotonic() - last_check < 5.0:
                         continue
                 last_check = time.monotonic()
+                hung = _kill_hung(inflight, settings)
+                for keys, limit in hung.values():
+                    if len(keys) == 1:
+                        timed_out[keys[0]] = limit
+                    else:  # a batch made no progress: its runs go alone, and the hung one is found then
+                        solo.update(keys)
+                if hung:
+                    time.sleep(0.2)  # let the killed processes be reaped before looking at the notes
+                if inflight is not None and any(p.name.isdigit() for p in inflight.iterdir()):
+                    last_progress = time.monotonic()  # workers are running tasks (a hung one is stopped above)
+                stall = max(120.0, settings.run_timeout_s or 0.0)
+                if settings.run_timeout_s is not None and time.monotonic() - last_progress > stall:
+                    crashed.append(f"no worker started or finished a task for {stall:.0f} s")
+                    break
                 dead_codes = _pool_crashes(pool, seen)
                 dead_keys = _dead_inflight(inflight)
                 if dead_codes or dead_keys:
@@ -287,6 +331,13 @@ def run_pool(tasks: Sequence[Task], *, backend: str, workers: int, settings: Wor
             barren += 1  # the iterator ended without every result and without a crash: try again
         lost &= set(pending)
         solo |= lost  # run alone from now on: a batch that dies does not take its neighbours down again
+        for k in sorted(lost & set(timed_out)):
+            t = pending.pop(k)
+            rec = base_record(t)
+            rec.update({"status": "failed", "reason": f"timed out: the run made no progress for {timed_out[k]:.0f} s "
+                        "(the sweep's run timeout); its worker was stopped and the sweep went on"})
+            on_record(rec)
+        lost -= set(timed_out)
         for k in sorted(lost):
             attempts[k] += 1
             if attempts[k] >= max_attempts:

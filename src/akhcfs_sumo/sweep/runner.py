@@ -76,7 +76,8 @@ def run_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Sequ
               max_steps: int | None = None, retry_failed: bool = True, max_tasks_per_child: int | None = 1000,
               max_attempts: int = 3, companions: bool = True, max_cases_per_controller: int = 20,
               trace_events: Sequence[str] | None = None, data_info: dict[str, Any] | None = None,
-              poll_s: float = 1.0, batch_slots: int = DEFAULT_SLOTS) -> pd.DataFrame:
+              poll_s: float = 1.0, batch_slots: int = DEFAULT_SLOTS, run_timeout_s: float | None = 600.0
+              ) -> pd.DataFrame:
     """Run every (controller, scenario, event, seed) not yet done; write the records and the tables.
 
     Args:
@@ -103,6 +104,8 @@ def run_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Sequ
         poll_s: how often the parent checks on its workers while waiting [s].
         batch_slots: runs each worker steps together in one SUMO simulation (:mod:`akhcfs_sumo.sim.batch`; 1:
             every run alone). Results are the same either way.
+        run_timeout_s: a worker none of whose runs finishes for this long (times the runs it steps together) is
+            stopped, its run recorded as failed ("timed out"), and the sweep goes on (None: wait for ever).
 
     Returns:
         the per-follower results table (the content of ``results.csv``), with the sweep's summary in
@@ -123,7 +126,8 @@ def run_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Sequ
     if not isinstance(batch_slots, int) or not 1 <= batch_slots <= MAX_SLOTS:
         raise SweepError(f"batch slots must be an integer 1..{MAX_SLOTS}, got {batch_slots!r}")
     settings = WorkerSettings(inflight_dir=str(out / ".inflight"), plugins=tuple(plugins),
-                              watch_parent=backend == "process", batch_slots=batch_slots)
+                              watch_parent=backend == "process", batch_slots=batch_slots,
+                              run_timeout_s=run_timeout_s)
     ctl = plan.controllers
     manifest: dict[str, Any] = {
         "command": "evaluate", "status": "running", "started": started, "controllers": ctl,
@@ -133,7 +137,7 @@ def run_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Sequ
         "n_ngsim_events": plan.n_ngsim_events, "n_stress_events": len(plan.events) - plan.n_ngsim_events,
         "event_ids": [e.event_id for e in plan.events], "data": dict(data_info or {}), "max_steps": max_steps,
         "case2": plan.case2, "trace_events": plan.trace_events, "backend": backend, "workers": workers,
-        "batch_slots": batch_slots,
+        "batch_slots": batch_slots, "run_timeout_s": run_timeout_s,
         "max_tasks_per_child": max_tasks_per_child,
         "ray_address": os.environ.get("RAY_ADDRESS") if backend == "ray" else None, "plugins": list(plugins),
         "code_version": code_version(), "versions": versions(), "machine": machine(), "n_tasks": len(plan.tasks),

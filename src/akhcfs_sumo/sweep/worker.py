@@ -25,6 +25,7 @@ import sys
 import threading
 import time
 import traceback
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -58,6 +59,9 @@ class WorkerSettings:
     """ignore Ctrl-C in the worker (the parent handles it and terminates the pool)"""
     batch_slots: int = DEFAULT_SLOTS
     """runs stepped together in one SUMO simulation (:mod:`akhcfs_sumo.sim.batch`); 1 runs each task alone"""
+    run_timeout_s: float | None = 600.0
+    """a worker none of whose runs finished for this long (times the runs it steps together) is hung: the parent
+    kills it and records its run as failed (None: never)"""
 
 
 _WORKER: dict[str, Any] = {"init": False, "tasks": 0, "backends": {}, "code_version": None}
@@ -106,6 +110,14 @@ def _note_inflight(settings: WorkerSettings | None, key: str) -> None:
         os.replace(tmp, p)
     except OSError:
         pass
+
+
+def _touch_inflight(settings: WorkerSettings | None) -> None:
+    """Refresh this worker's in-flight note (a heartbeat: a run of its chunk just finished)."""
+    if settings is None or not settings.inflight_dir:
+        return
+    with contextlib.suppress(OSError):
+        os.utime(Path(settings.inflight_dir) / str(os.getpid()))
 
 
 def _rss_mb() -> tuple[float, float]:
@@ -253,20 +265,19 @@ def batchable(task: Task) -> bool:
     return task.mode == "run"
 
 
-def _run_batch(tasks: list[Task], slots: int, catch: bool) -> list[dict[str, Any]]:
+def _run_batch(tasks: list[Task], slots: int, catch: bool) -> Iterator[dict[str, Any]]:
     """Records of ``tasks`` (one controller configuration) run ``slots`` at a time in one SUMO simulation.
 
-    Each record's ``info.wall_s`` is its share of the batch's wall time (by simulated steps). A run that fails on
-    its own (its set-up, a non-finite trace) gets its ``failed`` record and the batch goes on; if the batch itself
+    Records are yielded as their runs end (an interrupted experiment keeps them). Each record's ``info.wall_s`` is
+    the batch's wall time since the previous record, shared by the runs that ended then. A run that fails on its
+    own (its set-up, a non-finite trace) gets its ``failed`` record and the batch goes on; if the batch itself
     fails (SUMO, a controller raising mid-step), the tasks it had not finished run again one by one, each recording
-    its own outcome.
+    its own outcome (with ``catch`` False the error propagates instead).
     """
     close_backends()  # the batch network replaces the single road in this process's simulation
-    out: list[dict[str, Any]] = []
     finished: set[str] = set()
-    weights: list[int] = []
-    t_start = time.perf_counter()
     errors: list[tuple[Task, BaseException]] = []
+    settings = _WORKER.get("settings")
 
     def on_error(job: Job, exc: BaseException) -> None:
         if not catch:
@@ -274,6 +285,7 @@ def _run_batch(tasks: list[Task], slots: int, catch: bool) -> list[dict[str, Any
         errors.append((job.tag, exc))
 
     jobs = [Job(t.event, t.scenario, t.seed, t.max_steps, t) for t in tasks]
+    t_last = time.perf_counter()
     try:
         for job, res in run_batch(jobs, lambda j: _controller(j.tag), tasks[0].cfg, slots=slots, emissions=True,
                                   on_error=on_error):
@@ -286,27 +298,27 @@ def _run_batch(tasks: list[Task], slots: int, catch: bool) -> list[dict[str, Any
                 if not catch:
                     raise
                 rec = _failed(task, exc)
-            _add_info(rec, 0.0, res.wall_s)
+            now = time.perf_counter()
+            _add_info(rec, now - t_last, res.wall_s)
+            t_last = now
             rec["info"]["batch_slots"] = slots
-            weights.append(res.steps + 1)
-            out.append(rec)
             finished.add(task.key)
-        total, n_w = time.perf_counter() - t_start, sum(weights)
-        for rec, w in zip(out, weights, strict=True):  # the batch's wall time shared by simulated steps
-            rec["info"]["wall_s"] = round(total * w / n_w, 6)
+            _touch_inflight(settings)
+            yield rec
         for task, err in errors:
             _WORKER["tasks"] += 1
             rec = _failed(task, err)
             _add_info(rec, 0.0, None)
-            out.append(rec)
             finished.add(task.key)
+            yield rec
     except Exception:
         if not catch:
             raise
-        out += [_run(t, catch) for t in tasks if t.key not in finished]
+        for t in tasks:
+            if t.key not in finished:
+                yield _run(t, catch)
     finally:
         close_backends()
-    return out
 
 
 def execute_chunk(tasks: list[Task]) -> list[dict[str, Any]]:
@@ -321,15 +333,21 @@ def execute_chunk(tasks: list[Task]) -> list[dict[str, Any]]:
     slots = settings.batch_slots if settings is not None else DEFAULT_SLOTS
     _note_inflight(settings, "\n".join(t.key for t in tasks))
     if slots > 1 and len(tasks) > 1 and all(batchable(t) for t in tasks):
-        return _run_batch(tasks, slots, catch=True)
-    return [_run(t, catch=True) for t in tasks]
+        return list(_run_batch(tasks, slots, catch=True))
+    out = []
+    for t in tasks:
+        out.append(_run(t, catch=True))
+        _touch_inflight(settings)
+    return out
 
 
-def run_chunk_in_process(tasks: list[Task], slots: int = DEFAULT_SLOTS) -> list[dict[str, Any]]:
-    """Run a chunk in the calling process, errors raising (``akhcfs experiment``); batched where it can be."""
+def run_chunk_in_process(tasks: list[Task], slots: int = DEFAULT_SLOTS) -> Iterator[dict[str, Any]]:
+    """Run a chunk in the calling process, yielding each record as its run ends; errors raise (``experiment``)."""
     if slots > 1 and len(tasks) > 1 and all(batchable(t) for t in tasks):
-        return _run_batch(tasks, slots, catch=False)
-    return [_run(t, catch=False) for t in tasks]
+        yield from _run_batch(tasks, slots, catch=False)
+    else:
+        for t in tasks:
+            yield _run(t, catch=False)
 
 
 def execute_task(task: Task) -> dict[str, Any]:
