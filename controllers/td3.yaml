@@ -9,6 +9,7 @@ train:
   checkpoint_every: 20000
   backend: model           # model (exact platoon model) | sumo
   collision_penalty: none  # none | contact_forever (R25)
+  terminal: colliding      # colliding | all: which AVs' transitions a collision ends (R26)
   seed: 0
   td3:                     # akhcfs_sumo.agents.td3.TD3Config; Table 2 where the paper gives a value
     actor_hidden: [32, 16] # Section 4.2

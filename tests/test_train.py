@@ -139,3 +139,14 @@ def test_cli_train_bad_hyperparameter_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "polcy_delay" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "t").exists()
+
+
+def test_only_the_colliding_avs_transition_is_terminal():
+    """R26: a collision ends the transition of the AV that ran into its predecessor; the others are truncated."""
+    from akhcfs_sumo.train import terminal_flags
+
+    assert terminal_flags([2, 3, 4], False, None, "colliding") == [False, False, False]
+    assert terminal_flags([2, 3, 4], True, 3, "colliding") == [False, True, False]
+    assert terminal_flags([2, 4], True, 3, "colliding") == [False, False]  # a human (3) ran into its predecessor
+    assert terminal_flags([2, 3], True, None, "colliding") == [True, True]  # the rear vehicle is unknown
+    assert terminal_flags([2, 3, 4], True, 3, "all") == [True, True, True]  # how the shipped policy was trained

@@ -64,6 +64,10 @@ class TrainConfig:
     collision_penalty: str = "none"
     """terminal reward added at a collision: 'contact_forever' = gamma/(1-gamma) x the contact safety reward
     log(ttc_floor/2.7) (the value of staying in contact), or 'none' (the paper's reward only); R25"""
+    terminal: str = "colliding"
+    """which transitions a collision ends: 'colliding' (only the AV that ran into its predecessor; the others are
+    truncated: stored as not terminal, so their value is bootstrapped) or 'all' (every AV of the platoon, as the
+    shipped policy was trained; with all rewards negative it raises the value of the AVs not involved); R26"""
     seed: int = 0
     """seed of the trainer (event/scenario sampling, held-back split) and of the agent"""
     td3: TD3Config = field(default_factory=TD3Config)
@@ -110,6 +114,21 @@ def evaluate_policy(agent: TD3Agent, events: list[Event], scenarios: list[str], 
             "eval_steps": float(steps)}
 
 
+def terminal_flags(avs: list[int], hit: bool, collider: int | None, rule: str) -> list[bool]:
+    """Per AV (platoon indices ``avs``), whether its transition of this step is terminal (``train.terminal``, R26).
+
+    Without a collision none is. With one, rule ``colliding`` ends only the transition of the vehicle that ran into
+    its predecessor (``collider``, the rear vehicle of the contact; a human's collision ends no AV's), the others
+    being truncated (the run stops, their values are bootstrapped); if the backend did not name the rear vehicle,
+    every AV's ends. Rule ``all`` ends every AV's transition.
+    """
+    if not hit:
+        return [False] * len(avs)
+    if rule == "all" or collider is None:
+        return [True] * len(avs)
+    return [i == collider for i in avs]
+
+
 class Trainer:
     """Runs (and resumes) one training of the shared-policy TD3 on the car-following task."""
 
@@ -129,6 +148,8 @@ class Trainer:
         if tcfg.collision_penalty not in ("contact_forever", "none"):
             raise ConfigError(f"config key 'collision_penalty': 'contact_forever' or 'none', got "
                               f"{tcfg.collision_penalty!r}")
+        if tcfg.terminal not in ("colliding", "all"):
+            raise ConfigError(f"config key 'terminal': 'colliding' or 'all', got {tcfg.terminal!r}")
         td3 = TD3Config.from_dict({**tcfg.td3.to_dict(), "seed": tcfg.seed})
         g, rc = td3.gamma, cfg.reward
         self.terminal_penalty = (g / (1.0 - g) * math.log(rc.ttc_floor / rc.ttc_threshold)
@@ -172,12 +193,13 @@ class Trainer:
         for j, i in enumerate(avs):
             cmds[i] = float(acts[j])
         hit = run.step(cmds)
+        ended = terminal_flags(avs, hit, run.collision_follower, self.tcfg.terminal)
         for j, i in enumerate(avs):
             r = step_reward(st, i, a_prev[j], self._reward)
             self.ep_return += r / len(avs)
-            if hit:  # the episode ends in contact: without this, ending early would beat negative rewards
+            if ended[j]:  # this AV's episode ends in contact: without this, ending early would beat negative rewards
                 r += self.terminal_penalty
-            agent.observe(np.array(obs[j]), acts[j:j + 1], r, np.array(normalised_observation(st, i)), hit)
+            agent.observe(np.array(obs[j]), acts[j:j + 1], r, np.array(normalised_observation(st, i)), ended[j])
             agent.maybe_update()
         if run.done:
             self.episodes += 1
