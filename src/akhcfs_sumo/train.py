@@ -10,6 +10,10 @@ Logs: TensorBoard scalars (if tensorboard is installed), ``train_log.csv``, ``le
 ``train.json`` (full hyperparameters, seed, code and data versions). Checkpoints (``checkpoint.pt`` +
 ``trainer_state.json``) hold everything for an exact resume: networks, optimisers, replay buffer, RNG states,
 counters, and the episode in progress; ``--resume`` continues bit for bit.
+
+The trainer changes no process-wide torch setting: ``akhcfs train`` (``cli/train.py``) asks for one thread and
+flushed subnormals with :func:`akhcfs_sumo.agents.td3.configure_torch` before it builds one; so should any other
+caller that wants the speed ``docs/td3.md`` reports.
 """
 
 from __future__ import annotations

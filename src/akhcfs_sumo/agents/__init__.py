@@ -2,16 +2,19 @@
 
 from akhcfs_sumo.agents.networks import NumpyActor
 from akhcfs_sumo.agents.replay import ReplayBuffer
-from akhcfs_sumo.agents.td3 import TD3Agent
+from akhcfs_sumo.agents.td3 import TD3Agent, configure_torch
 from akhcfs_sumo.agents.td3_config import TD3Config
-from akhcfs_sumo.agents.training import TrainHistory, evaluate, train_on_env
+from akhcfs_sumo.agents.training import BestCheckpoint, PolicySnapshots, TrainHistory, evaluate, train_on_env
 
 __all__ = [
+    "BestCheckpoint",
     "NumpyActor",
+    "PolicySnapshots",
     "ReplayBuffer",
     "TD3Agent",
     "TD3Config",
     "TrainHistory",
+    "configure_torch",
     "evaluate",
     "train_on_env",
 ]

@@ -17,8 +17,9 @@ torch call per env step); the replay buffer is one preallocated float32 array fr
 mini-batches is gathered at once; the TD targets of all critic steps between two target-network updates
 are computed in one batched forward. No ``.item()`` on the hot path.
 
-Creating a :class:`TD3Agent` calls ``torch.set_num_threads(1)`` (process-wide: these networks are far too
-small for intra-op parallelism, which only adds synchronisation cost) and ``torch.set_flush_denormal(True)``.
+Creating a :class:`TD3Agent` changes no process-wide torch setting. For speed, the caller asks for them with
+:func:`configure_torch` (``akhcfs train`` does): one intra-op thread (these networks are far too small for
+intra-op parallelism, which only adds synchronisation cost) and subnormal floats flushed to zero.
 """
 
 from __future__ import annotations
@@ -41,6 +42,24 @@ from akhcfs_sumo.errors import CheckpointError, ConfigError
 from akhcfs_sumo.policy import ActorNet, act, actor_net
 
 
+def configure_torch(threads: int | None = 1, flush_denormal: bool | None = True) -> int:
+    """Set torch's process-wide settings for fast training of small networks; returns the previous thread count.
+
+    ``threads``: ``torch.set_num_threads`` (None leaves it). ``flush_denormal``: ``torch.set_flush_denormal``
+    for the calling thread (None leaves it): Adam's moment estimates of dead units otherwise decay into
+    subnormal floats, which made each optimiser step 10x slower on x86. :class:`TD3Agent` never calls this
+    itself; ``akhcfs train`` does.
+    """
+    previous = torch.get_num_threads()
+    if threads is not None:
+        if threads < 1:
+            raise ValueError(f"threads must be >= 1, got {threads}")
+        torch.set_num_threads(int(threads))
+    if flush_denormal is not None:
+        torch.set_flush_denormal(bool(flush_denormal))
+    return previous
+
+
 class TD3Agent:
     """A TD3 learner for any continuous-action task with finite bounds.
 
@@ -53,12 +72,9 @@ class TD3Agent:
                  act_high: float | Sequence[float] | np.ndarray, cfg: TD3Config | None = None) -> None:
         """Networks, optimisers, replay buffer and random streams, all seeded from ``cfg.seed``.
 
-        Sets ``torch.set_num_threads(1)`` for the whole process and ``torch.set_flush_denormal(True)`` (this
-        thread computes subnormal floats as zero: Adam's moment estimates of dead units otherwise decay into
-        subnormals, which made each optimiser step 10x slower on x86).
+        No process-wide torch setting is changed; call :func:`configure_torch` first for one thread and
+        flushed subnormals (the speed ``docs/td3.md`` reports).
         """
-        torch.set_num_threads(1)
-        torch.set_flush_denormal(True)
         self.cfg = cfg if cfg is not None else TD3Config()
         if int(obs_dim) < 1 or int(act_dim) < 1:
             raise ValueError(f"obs_dim and act_dim must be >= 1, got {obs_dim} and {act_dim}")

@@ -22,6 +22,7 @@ data           ``akhcfs_sumo.cli.data:run``                the event catalogue (
 train          ``akhcfs_sumo.cli.train:run``               TD3 training (torch, gymnasium, tensorboard)
 bench          ``akhcfs_sumo.cli.bench:run``               the benchmarks
 scenarios      ``akhcfs_sumo.cli.scenarios:run``           the scenario names
+export-policy  ``akhcfs_sumo.cli.export:run``              an SB3 model / torch MLP as a policy file (torch)
 =============  ==========================================  =================================================
 
 :data:`COMMANDS` is the one place where commands are loaded lazily: the parser sets each subcommand's ``func`` to
@@ -39,9 +40,11 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import os
 import signal
 import sys
+import zipfile
 from collections.abc import Callable
 from typing import Any
 
@@ -62,6 +65,7 @@ COMMANDS: dict[str, str] = {
     "train": "akhcfs_sumo.cli.train:run",
     "bench": "akhcfs_sumo.cli.bench:run",
     "scenarios": "akhcfs_sumo.cli.scenarios:run",
+    "export-policy": "akhcfs_sumo.cli.export:run",
 }
 """Each subcommand -> ``module:function`` that implements it (``function(args) -> int``), imported when it runs."""
 
@@ -90,6 +94,46 @@ class Command:
 
     def __repr__(self) -> str:
         return f"Command({self.name!r})"
+
+
+def policy_override(path: str) -> str:
+    """The ``--set`` override that ``--policy PATH`` stands for: the file, of whatever network size it holds."""
+    return "policy=" + json.dumps({"path": os.path.expanduser(path), "actor_hidden": []})
+
+
+def is_sb3_zip(path: str) -> bool:
+    """Whether ``path`` is a saved Stable-Baselines3 model (a zip with ``data`` and ``policy.pth`` at its top)."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            return {"data", "policy.pth"} <= set(z.namelist())
+    except (OSError, zipfile.BadZipFile):
+        return False
+
+
+class PolicyAction(argparse.Action):
+    """``--policy FILE``: sets ``args.policy`` and adds :func:`policy_override` to ``args.overrides``.
+
+    So the file reaches ``cfg.policy.path`` wherever the command builds its configuration (and is recorded with
+    the configuration in run.json / sweep.json); a missing or bad file is the policy loader's CheckpointError.
+    """
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        """Record the file and its override (a copy of the list: the parser's default list stays empty)."""
+        path = str(values)
+        if not path.strip():
+            parser.error(f"argument {option_string}: expected a policy file")
+        if is_sb3_zip(path):
+            parser.error(f"argument {option_string}: {path} is a Stable-Baselines3 model; convert it first: "
+                         f"akhcfs export-policy {path} --out policy.pt (then {option_string} policy.pt)")
+        setattr(namespace, self.dest, path)
+        namespace.overrides = [*(getattr(namespace, "overrides", None) or []), policy_override(path)]
+
+
+def _add_policy(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--policy", action=PolicyAction, default=None, metavar="FILE",
+                   help="the TD3 actor of td3, hcfs and akhcfs (a policy file: `make train`, `akhcfs export-policy`; "
+                        "default controllers/td3_policy.pt); any network size; = --set policy.path=FILE")
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -145,6 +189,7 @@ def add_evaluate_parser(sub: Any) -> argparse.ArgumentParser:
     e.add_argument("--config", default=None, metavar="YAML", help="extra YAML config merged over the defaults")
     e.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override one config key for every controller (repeatable)")
+    _add_policy(e)
     e.set_defaults(func=Command("evaluate"))
     return e
 
@@ -192,6 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "alone; results are the same)")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_common(e)
+    _add_policy(e)
     e.set_defaults(func=Command("experiment"))
 
     g = sub.add_parser("gui", help="open sumo-gui on one run", description="Run one event in sumo-gui (libsumo "
@@ -203,6 +249,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--delay", type=int, default=20, help="sumo-gui delay per step [ms]")
     g.add_argument("--screenshot", default=None, metavar="PNG", help="write a screenshot of the view at the end")
     _add_common(g)
+    _add_policy(g)
     g.set_defaults(func=Command("gui"))
 
     pl = sub.add_parser("plot", help="draw one run to PNG: speed, gap, acceleration, jerk (and H of the hybrids)",
@@ -224,6 +271,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--title", default=None, help="title of the picture (default: controller, scenario, event)")
     pl.add_argument("--dpi", type=int, default=90, help="resolution of the PNG (default 90)")
     _add_common(pl)
+    _add_policy(pl)
     pl.set_defaults(func=Command("plot"))
 
     d = sub.add_parser("data", help="build, describe or list event catalogues")
@@ -277,6 +325,25 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("scenarios", help="list the mixed scenarios")
     s.add_argument("--followers", type=int, default=4, help="3 or 4")
     s.set_defaults(func=Command("scenarios"))
+
+    x = sub.add_parser("export-policy", help="write an actor trained elsewhere (SB3, torch) as a policy file",
+                       description="Convert a Stable-Baselines3 model (.zip: TD3, DDPG, SAC, TQC; read without "
+                                   "unpickling), a TD3 checkpoint of this package (TD3Agent.save, `akhcfs train`'s "
+                                   "checkpoint.pt) or a torch state_dict of an MLP (Linear layers; give "
+                                   "--activation) into the policy file of td3 / hcfs / akhcfs; run it with "
+                                   "`akhcfs experiment --policy FILE` (docs/gymnasium.md).")
+    x.add_argument("source", metavar="MODEL", help="SB3 .zip, TD3 checkpoint .pt, or state_dict .pt")
+    x.add_argument("--out", required=True, metavar="PT", help="the policy file to write")
+    x.add_argument("--obs", choices=("normalised", "raw"), default="normalised",
+                   help="what the agent saw: the env's default observation, state / OBS_SCALE (default), or the "
+                        "raw Eq. (6) state (CarFollowingEnv(normalise=False))")
+    x.add_argument("--activation", choices=("tanh", "relu"), default=None,
+                   help="hidden activation of a state_dict MLP (its file does not say)")
+    x.add_argument("--act-bound", type=float, default=None, metavar="A",
+                   help="a state_dict MLP's output is A * tanh (SB3 convention: tanh mapped onto [-A, A]); default "
+                        "av.a_bound of the configuration (3 m/s^2)")
+    x.add_argument("--force", action="store_true", help="replace --out if it exists")
+    x.set_defaults(func=Command("export-policy"))
 
     add_evaluate_parser(sub)
     add_report_parser(sub)

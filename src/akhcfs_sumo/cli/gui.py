@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     res = run_event(event, scenario, controller, cfg, seed=args.seed or 0, backend=backend, max_steps=args.steps,
                     on_step=on_step)
     print(f"gui: event {event.event_id}, scenario {scenario}, {res.steps} steps, collision: {res.collision}"
-          + (f"; screenshot {shot}" if shot else ""), flush=True)
+          + (f"; screenshot {shot}" if shot else "") + (f"; policy {args.policy}" if args.policy else ""), flush=True)
     # libsumo's close() of a sumo-gui session can wait for ever on the GUI thread (seen under Xvfb), and there is
     # nothing left to save: end the process here, which closes the window.
     sys.stderr.flush()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from akhcfs_sumo.cli import policy_override
 from akhcfs_sumo.config import build_config
 from akhcfs_sumo.controllers import available
 from akhcfs_sumo.data.build import load_data
@@ -24,7 +25,7 @@ from akhcfs_sumo.sim.backend import make_backend
 DEFAULTS = {"scenario": "HAAA", "controller": "cacc", "backend": "sumo"}
 """What a run uses where its option is not given (these options do not apply to ``--from-csv``)."""
 
-RUN_OPTIONS = ("scenario", "controller", "event", "steps", "backend", "csv", "data", "config", "seed")
+RUN_OPTIONS = ("scenario", "controller", "event", "steps", "backend", "csv", "data", "config", "seed", "policy")
 """Options that choose or export a run; with ``--from-csv`` (nothing runs) they are an error."""
 
 
@@ -47,8 +48,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--dpi {args.dpi}: must be between 1 and 600")
     if args.from_csv:
         given = [o for o in RUN_OPTIONS if getattr(args, o, None) not in (None, [])]
-        if given or args.overrides:
-            names = [f"--{o}" for o in given] + (["--set"] if args.overrides else [])
+        sets = [o for o in args.overrides if not (args.policy and o == policy_override(args.policy))]
+        if given or sets:
+            names = [f"--{o}" for o in given] + (["--set"] if sets else [])
             verb = "does" if len(names) == 1 else "do"
             raise UserError(f"--from-csv plots a saved trajectory without running; {', '.join(names)} {verb} not "
                             "apply (leave them out, or leave out --from-csv to run)")
@@ -81,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
     extra = "; H panel" if summary.panels[-1].startswith("blend") else ""
     print(f"plot: {controller} in {scenario}, event {event.event_id} (leader mean {event.mean_speed:.1f} m/s), "
           f"{res.steps} of "
-          f"{res.n_steps_event} steps, {col} -> {summary.path}{extra}" + (f"; trajectory {csv}" if csv else ""),
+          f"{res.n_steps_event} steps, {col} -> {summary.path}{extra}" + (f"; trajectory {csv}" if csv else "")
+          + (f"; policy {args.policy}" if args.policy else ""),
           flush=True)
     return 0

@@ -1,4 +1,8 @@
-"""``akhcfs train``: train the TD3 car-following policy and export it (``make train``)."""
+"""``akhcfs train``: train the TD3 car-following policy and export it (``make train``).
+
+The command asks torch for one intra-op thread and flushed subnormals (:func:`akhcfs_sumo.agents.td3.
+configure_torch`): the agent itself changes no process-wide setting.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,7 @@ import argparse
 import shutil
 from pathlib import Path
 
+from akhcfs_sumo.agents.td3 import configure_torch
 from akhcfs_sumo.config import apply_overrides, build_config, from_dict, read_yaml
 from akhcfs_sumo.data.build import load_data
 from akhcfs_sumo.errors import ConfigError, UserError
@@ -26,6 +31,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = build_config(None, args.config, args.overrides)
     cat = load_data(args.data)
     out = Path(args.out)
+    configure_torch(threads=1, flush_denormal=True)  # tiny networks: one thread is fastest (docs/td3.md)
     trainer = Trainer(tcfg, cfg, cat, out, progress=not args.no_progress)
     if args.resume:
         trainer.resume()

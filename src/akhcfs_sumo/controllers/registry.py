@@ -1,11 +1,28 @@
 """The controller registry: names (``cacc``, ``td3``, ``hcfs``, ``akhcfs``, users' own) -> factories.
 
-The built-in controllers are listed explicitly below; a user's controller joins with :func:`register` (a
-decorator or a call). A factory is called as ``factory(cfg, **options)``.
+A factory is called as ``factory(cfg, **options)`` and returns a :class:`~akhcfs_sumo.controllers.base.Controller`.
+Three ways in, looked up in this order:
+
+1. the built-in controllers, listed explicitly below;
+2. :func:`register` (a decorator or a call) in code that has run in this process (``--plugin MODULE`` imports
+   such a module here and in every sweep worker);
+3. **entry points** of installed distributions, group :data:`ENTRY_POINT_GROUP` (``akhcfs_sumo.controllers``):
+   the entry point's name is the controller's name and its object the factory (usually the Controller class).
+   A package of your own declares, in its ``pyproject.toml``::
+
+       [project.entry-points."akhcfs_sumo.controllers"]
+       mine = "my_package.controllers:MyController"
+
+   and after ``pip install -e .`` of that package, ``akhcfs experiment --controller mine`` runs it, in every
+   worker process too, without editing this package. An entry point is loaded only when its name is asked for;
+   an error while loading it, calling it or using what it returns is a one-line ConfigError naming the plugin,
+   its target and its distribution. Names of the built-ins and of :func:`register` take precedence over an
+   entry point of the same name; two distributions declaring one name are an error when that name is used.
 """
 
 from __future__ import annotations
 
+import importlib.metadata
 import inspect
 from collections.abc import Callable
 from typing import Any
@@ -16,10 +33,13 @@ from akhcfs_sumo.controllers.base import Controller
 from akhcfs_sumo.controllers.cacc import CACCController
 from akhcfs_sumo.controllers.hcfs import HCFSController
 from akhcfs_sumo.controllers.td3 import TD3Controller
-from akhcfs_sumo.errors import ConfigError
+from akhcfs_sumo.errors import ConfigError, UserError
 
 Factory = Callable[..., Controller]
 """``factory(cfg, **options) -> Controller``"""
+
+ENTRY_POINT_GROUP = "akhcfs_sumo.controllers"
+"""the entry-point group of controller plugins (name = controller name, object = factory)"""
 
 _REGISTRY: dict[str, Factory] = {
     "cacc": CACCController,
@@ -27,6 +47,9 @@ _REGISTRY: dict[str, Factory] = {
     "hcfs": HCFSController,
     "akhcfs": AKHCFSController,
 }
+
+_PLUGINS: dict[str, tuple[Factory, str]] = {}
+"""entry points loaded in this process: name -> (factory, description of the plugin for messages)"""
 
 
 def register(name: str, factory: Factory | None = None) -> Any:
@@ -39,17 +62,66 @@ def register(name: str, factory: Factory | None = None) -> Any:
     return deco(factory) if factory is not None else deco
 
 
+def plugin_entry_points() -> dict[str, list[importlib.metadata.EntryPoint]]:
+    """The controller entry points of the installed distributions, by (lower-case) name; nothing is loaded."""
+    out: dict[str, list[importlib.metadata.EntryPoint]] = {}
+    for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
+        out.setdefault(ep.name.strip().lower(), []).append(ep)
+    return out
+
+
+def _describe(ep: importlib.metadata.EntryPoint) -> str:
+    """``plugin 'name' (module:object from distribution X)`` for messages."""
+    dist = getattr(ep, "dist", None)
+    where = f" from distribution {dist.name} {dist.version}" if dist is not None else ""
+    return f"controller plugin {ep.name!r} ({ep.value}{where}, entry-point group {ENTRY_POINT_GROUP})"
+
+
+def _load_plugin(key: str, eps: list[importlib.metadata.EntryPoint]) -> tuple[Factory, str]:
+    """Load (once per process) the entry point named ``key``; ConfigError naming the plugin if that fails."""
+    if key in _PLUGINS:
+        return _PLUGINS[key]
+    distinct = {ep.value for ep in eps}
+    if len(distinct) > 1:
+        raise ConfigError(f"controller {key!r} is declared by {len(distinct)} plugins: "
+                          + "; ".join(_describe(ep) for ep in eps) + " (uninstall one)")
+    ep = eps[0]
+    what = _describe(ep)
+    try:
+        factory = ep.load()
+    except Exception as exc:  # whatever the plugin's import raises
+        raise ConfigError(f"{what} could not be loaded: {type(exc).__name__}: {_first_line(exc)}") from None
+    if not callable(factory):
+        raise ConfigError(f"{what} is an object of type {type(factory).__name__}, not a controller factory (a "
+                          "Controller class or a function cfg, **options -> Controller)")
+    _PLUGINS[key] = (factory, what)
+    return factory, what
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0][:200] if text else "(no message)"
+
+
 def available() -> list[str]:
-    """Names of the registered controllers."""
-    return sorted(_REGISTRY)
+    """Names of the registered controllers: built-in, registered in this process, and installed plugins."""
+    return sorted(set(_REGISTRY) | set(plugin_entry_points()))
+
+
+def _factory(key: str, name: str) -> tuple[Factory, str | None]:
+    """The factory of ``key`` and, for an entry point, the plugin's description; ConfigError if unknown."""
+    if key in _REGISTRY:
+        return _REGISTRY[key], None
+    eps = plugin_entry_points().get(key)
+    if not eps:
+        raise ConfigError(f"unknown controller {name!r}; available: {', '.join(available())}")
+    return _load_plugin(key, eps)
 
 
 def make_controller(name: str, cfg: Config, **options: Any) -> Controller:
     """Instantiate a registered controller by name; ConfigError naming the allowed names otherwise."""
     key = name.strip().lower()
-    if key not in _REGISTRY:
-        raise ConfigError(f"unknown controller {name!r}; available: {', '.join(sorted(_REGISTRY))}")
-    factory = _REGISTRY[key]
+    factory, plugin = _factory(key, name)
     accepted, any_key = controller_options(factory)
     unknown = sorted(set(options) - set(accepted)) if not any_key else []
     if unknown:
@@ -59,7 +131,20 @@ def make_controller(name: str, cfg: Config, **options: Any) -> Controller:
                 + " ".join(f"--set {key}.{o}=..." for o in in_config)) if in_config else ""
         takes = ", ".join(accepted) if accepted else "no options"
         raise ConfigError(f"controller {key!r}: unknown option(s) {', '.join(unknown)} (it takes {takes}){hint}")
-    return factory(cfg, **options)
+    if plugin is None:
+        return factory(cfg, **options)
+    try:
+        ctl = factory(cfg, **options)
+    except UserError:
+        raise
+    except Exception as exc:  # a plugin's own bug: name the plugin
+        raise ConfigError(f"{plugin} failed to build the controller: {type(exc).__name__}: "
+                          f"{_first_line(exc)}") from None
+    if not isinstance(ctl, Controller):
+        raise ConfigError(f"{plugin} returned an object of type {type(ctl).__name__}, not an "
+                          "akhcfs_sumo.controllers.Controller "
+                          "(subclass it and implement act(state, ego))")
+    return ctl
 
 
 def controller_options(factory: Factory) -> tuple[list[str], bool]:
