@@ -16,7 +16,7 @@ import gymnasium as gym
 import torch
 
 import akhcfs_sumo.envs  # noqa: F401 (registers akhcfs/CarFollowing-v0 with gymnasium)
-from akhcfs_sumo.agents import TD3Agent, TD3Config, train_on_env
+from akhcfs_sumo.agents import TD3Agent, TD3Config, configure_torch, train_on_env
 
 
 def single_thread() -> None:
@@ -36,6 +36,7 @@ def worker_learn(cfg_dict: dict[str, Any], steps: int, eval_every: int, eval_epi
     env = gym.make("Pendulum-v1")
     eval_env = gym.make("Pendulum-v1")
     space, obs = _boxes(env)
+    configure_torch(threads=1, flush_denormal=True)  # as `akhcfs train` does (the agent itself changes neither)
     agent = TD3Agent(obs.shape[0], space.shape[0], space.low, space.high, cfg)
     hist = train_on_env(env, agent, steps, eval_env=eval_env, eval_every=eval_every, eval_episodes=eval_episodes,
                         seed=cfg.seed, eval_seed=10_000 + 1000 * cfg.seed)
@@ -57,6 +58,7 @@ def worker_speed_ours(cfg_dict: dict[str, Any], steps: int, env_id: str = "Pendu
     cfg = TD3Config.from_dict(cfg_dict)
     env = make_env(env_id)
     space, obs = _boxes(env)
+    configure_torch(threads=1, flush_denormal=True)  # as `akhcfs train` does (the agent itself changes neither)
     agent = TD3Agent(obs.shape[0], space.shape[0], space.low, space.high, cfg)
     t0 = time.perf_counter()
     train_on_env(env, agent, steps, seed=cfg.seed)
