@@ -164,6 +164,8 @@ def add_evaluate_parser(sub: Any) -> argparse.ArgumentParser:
     e.add_argument("--batch", type=int, default=BATCH_SLOTS, metavar="B",
                    help=f"runs each worker steps together in one SUMO simulation, 1-64 (default {BATCH_SLOTS}; "
                         "1: every run alone; results are the same)")
+    e.add_argument("--run-timeout", type=float, default=600.0, metavar="S",
+                   help="record a run as failed when it makes no progress for S seconds and go on (0: never)")
     e.add_argument("--backend", choices=SWEEP_BACKENDS, default="process",
                    help="process (multiprocessing) or ray (joins RAY_ADDRESS when set, else a local Ray)")
     e.add_argument("--stress", action="store_true", help="also run the synthetic stress events (akhcfs_sumo.stress)")

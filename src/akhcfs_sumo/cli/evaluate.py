@@ -128,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
                    cfg_for=cfgs.__getitem__, progress=not args.no_progress, plugins=args.plugin,
                    max_steps=args.max_steps, retry_failed=retry_failed,
                    max_tasks_per_child=args.max_tasks_per_child or None, companions=not args.no_cases,
-                   data_info=data_info, batch_slots=args.batch)
+                   data_info=data_info, batch_slots=args.batch, run_timeout_s=args.run_timeout or None)
     s = df.attrs["summary"]
     reused = f" ({s['n_resumed']} reused from {out}, {s['n_tasks'] - s['n_resumed']} run now)" if s["n_resumed"] else ""
     print(f"\nevaluate: {s['n_ok']} of {s['n_tasks']} runs finished{reused}, "
