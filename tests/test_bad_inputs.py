@@ -168,6 +168,60 @@ def build_cases(tmp: Path) -> list[tuple[str, list[str], str]]:
     C.append(("train bad backend", ["train", "--out", str(tmp / "t3"), "--train-set", "backend=carla",
                                     "--no-progress"], "backend"))
     C.append(("compare missing results", ["compare", str(tmp / "no_results")], "no_results"))
+    C += round_two_cases(tmp)
+    return C
+
+
+ROUND_TWO = ("yaml with a tab", "controller option wrong type", "gui screenshot not png", "batch 0", "batch 65",
+             "evaluate batch 0", "policy missing", "policy an sb3 zip", "export missing model",
+             "plot bad out extension", "plot unknown event", "plot missing csv", "data events bad split",
+             "data events negative duration", "bench quick without out", "user id like a stress id",
+             "scope of another run", "plot from csv with run options", "run timeout negative",
+             "unknown controller plugin", "policy wrong size for hybrid")
+"""the cases added in issue 12's round (each also in :func:`round_two_cases`)"""
+
+
+def round_two_cases(tmp: Path) -> list[tuple[str, list[str], str]]:
+    """Issue 12's confusing cases and this round's new options: each must give one clear line."""
+    C: list[tuple[str, list[str], str]] = []
+    exp = ["experiment", "--no-progress"]
+    y = tmp / "tab.yaml"
+    y.write_text("sim:\n\tdt: 0.1\n")
+    C.append(("yaml with a tab", [*exp, "--config", str(y)], r"line 2.*tab"))
+    C.append(("controller option wrong type", [*exp, "--controller", "cacc", "--controller-set", "kp=-3"], "kp"))
+    C.append(("gui screenshot not png", ["gui", "--steps", "1", "--screenshot", str(tmp / "x.txt")], r"\.txt|png"))
+    C.append(("batch 0", [*exp, "--batch", "0"], "batch"))
+    C.append(("batch 65", [*exp, "--batch", "65"], "batch"))
+    C.append(("evaluate batch 0", ["evaluate", "--events", "1", "--batch", "0", "--out", str(tmp / "ev_b0"),
+                                   "--no-progress"], "batch"))
+    C.append(("policy missing", [*exp, "--controller", "td3", "--policy", str(tmp / "none.pt")], "none.pt"))
+    z = tmp / "model.zip"
+    z.write_bytes(b"PK\x05\x06" + b"\x00" * 18)
+    C.append(("policy an sb3 zip", [*exp, "--controller", "td3", "--policy", str(z)], r"export|zip"))
+    C.append(("export missing model", ["export-policy", str(tmp / "nothing.zip"), "--out", str(tmp / "p.pt")],
+              "nothing.zip"))
+    C.append(("plot bad out extension", ["plot", "--steps", "5", "--out", str(tmp / "run.jpg")], r"\.jpg|png"))
+    C.append(("plot unknown event", ["plot", "--event", "no:such", "--out", str(tmp / "r.png")], "no:such"))
+    C.append(("plot missing csv", ["plot", "--from-csv", str(tmp / "none.csv"), "--out", str(tmp / "r.png")],
+              "none.csv"))
+    C.append(("data events bad split", ["data", "events", "--split", "validation"], "validation"))
+    C.append(("data events negative duration", ["data", "events", "--min-duration", "-5"], "duration"))
+    C.append(("bench quick without out", ["bench", "--quick"], "--out"))
+    stress_user = tmp / "stress_ids.csv"
+    pd.DataFrame({"event_id": "stress:mine", "t": np.arange(300) * 0.1, "x": np.arange(300) * 1.0,
+                  "v": np.full(300, 10.0)}).to_csv(stress_user, index=False)
+    C.append(("user id like a stress id", [*exp, "--data", str(stress_user), "--split", "all"], "stress:"))
+    prev = tmp / "scoped"
+    C.append(("scope of another run", [*exp, "--events", "1", "--out", str(prev), "SETUP:scope"], r"--force"))
+    tr = tmp / "traj.csv"
+    tr.write_text("k,t,vehicle\n")
+    C.append(("plot from csv with run options", ["plot", "--from-csv", str(tr), "--scenario", "HAAA", "--out",
+                                                  str(tmp / "r2.png")], r"from-csv|scenario"))
+    C.append(("run timeout negative", ["evaluate", "--events", "1", "--run-timeout", "-1", "--out",
+                                       str(tmp / "ev_rt"), "--no-progress"], "timeout"))
+    C.append(("unknown controller plugin", [*exp, "--controller", "no_such_plugin_ctl"], "no_such_plugin_ctl"))
+    C.append(("policy wrong size for hybrid", [*exp, "--controller", "hcfs", "--policy", str(tmp / "absent.pt")],
+              "absent.pt"))
     return C
 
 
@@ -182,16 +236,23 @@ def test_bad_input_corpus(tmp_path: Path, capsys, monkeypatch):
             k, v = e[4:].split("=", 1)
             monkeypatch.setenv(k, v)
         out = tmp_path / f"out_{len(failures)}_{re.sub(r'[^A-Za-z0-9]', '_', name)}"
-        if argv[0] == "experiment":
+        if "SETUP:scope" in argv:  # the folder holds runs of another scope: make them first
+            argv = [a for a in argv if a != "SETUP:scope"]
+            out = Path(argv[argv.index("--out") + 1])
+            assert main([*argv[:argv.index("--events")], "--events", "2", "--out", str(out)]) == 0
+            capsys.readouterr()
+            before = sorted(p.name for p in out.rglob("*"))
+        elif argv[0] == "experiment" and "--out" not in argv:
             argv = [*argv, "--out", str(out)]
         code = main(argv)
         err = capsys.readouterr().err.strip()
         lines = err.splitlines()
         ok = (code == 2 and len(lines) == 1 and lines[0].startswith("akhcfs: error:")
               and re.search(pattern, lines[0], re.I) is not None
-              and (not out.exists() or not any(p.is_file() for p in out.rglob("*"))))
+              and ((name == "scope of another run" and sorted(p.name for p in out.rglob("*")) == before)
+                   or not out.exists() or not any(p.is_file() for p in out.rglob("*"))))
         if not ok:
             failures.append((name, code, err[-300:]))
     print(f"\n{len(cases)} bad inputs tried, {len(cases) - len(failures)} gave one clear line, exit 2, nothing written")
     assert not failures, failures
-    assert len(cases) >= 60
+    assert len(cases) >= 80 and sum(name in {c[0] for c in cases} for name in ROUND_TWO) >= 20

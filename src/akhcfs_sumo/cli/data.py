@@ -46,8 +46,8 @@ def event_list(cat: Catalogue, split: str = "all", min_duration: float | None = 
 
 def _list_events(args: argparse.Namespace) -> int:
     """``akhcfs data events``: print (and optionally write) the filtered event list."""
-    if args.min_duration is not None and not math.isfinite(args.min_duration):
-        raise UserError(f"--min-duration {args.min_duration}: must be a number of seconds")
+    if args.min_duration is not None and not (math.isfinite(args.min_duration) and args.min_duration >= 0):
+        raise UserError(f"--min-duration {args.min_duration}: must be a number of seconds >= 0")
     csv = Path(args.csv) if args.csv else None
     if csv is not None and csv.suffix.lower() != ".csv":
         raise UserError(f"--csv {args.csv}: the list is written as CSV; name the file with the extension .csv")

@@ -79,6 +79,8 @@ def run(args: argparse.Namespace) -> int:
         raise SweepError(f"--workers must be >= 1, got {args.workers}")
     if not 1 <= args.batch <= 64:
         raise SweepError(f"--batch must be 1..64, got {args.batch}")
+    if not (args.run_timeout >= 0):  # NaN too
+        raise SweepError(f"--run-timeout must be a number of seconds >= 0 (0: never), got {args.run_timeout}")
     controllers = [c.strip().lower() for c in args.controllers.split(",") if c.strip()]
     if not controllers:
         raise SweepError("--controllers: no controller given")
