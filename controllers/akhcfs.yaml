@@ -14,4 +14,5 @@ akhcfs:
   mcts_random: 0.1            # Pseudo-code 4 line 5
   mcts_reward: full           # full | jerk (R23)
   mcts_depth: N               # N | M (R21)
+  mcts_kernel: lazy           # lazy | reference | fast_tanh (paper_readings.md, MCTS kernels)
   trace_decisions: false

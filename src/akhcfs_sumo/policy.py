@@ -9,6 +9,9 @@ map of the tanh output onto the bounds.
 Each output is ``center + half * tanh(z)`` with ``z = b_j + sum_m h_m W_mj`` accumulated from the bias in input
 order, and each hidden unit ``act(z)`` with the same sum; ``tests/test_policy.py`` checks it against torch.
 
+The AK-HCFS search tree may run it with an approximate tanh instead of libm's: :data:`actor_forward_fast_tanh`
+is :func:`actor_forward`'s own code with ``math.tanh`` bound to :func:`fast_tanh` (one source, two tanh).
+
 The policy file (``controllers/td3_policy.pt``, written by ``make train``) holds only the actor's weights and
 the metadata of its training, as tensors and plain types; it is read with ``torch.load(weights_only=True)``
 and checked (format, shapes, network size against the configured one), so a corrupt, truncated or mismatched
@@ -22,7 +25,8 @@ from __future__ import annotations
 import io
 import json
 import math
-from collections.abc import Sequence
+import types
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -127,6 +131,66 @@ def actor_forward(obs: Any, net: ActorNet, work: Any) -> None:
             else:
                 work[dst, j] = math.tanh(z)
         src = dst
+
+
+@formula
+def fast_tanh(z: float) -> float:
+    """The tanh of the search tree's actor: no libm call and no branch (a loop over a layer's units vectorises).
+
+    ``tanh|z| = -e / (e + 2)`` with ``e = expm1(-2|z|)`` (``|z|`` capped at 20, where tanh is 1 to the last
+    bit); ``expm1(y) = 2^k expm1(r) + (2^k - 1)`` with ``y = k ln2 + r`` (Cody-Waite split of ln2, |r| <= ln2/2),
+    ``expm1(r)`` by its Taylor series to degree 13 (truncation below ``|r|^14 / 14! < 1.2e-17 |expm1(r)|``),
+    ``2^k`` exactly as a product of selected powers of two; the sign is copied from ``z``. IEEE operations only
+    (no ``fastmath``), so the formula and its twin agree. Error against the correctly rounded tanh: at most 3
+    units in the last place and 3e-16 (measured 2.5 ulp, 2.8e-16; libm's tanh: 2.1 ulp), checked in
+    ``tests/test_mcts_fast.py``.
+    """
+    y = -2.0 * min(abs(z), 20.0)
+    k = np.floor(y * 1.4426950408889634 + 0.5)  # round(y / ln2) as a float (no int: vectorises), in [-58, 0]
+    r = (y - k * 6.93147180369123816490e-01) - k * 1.90821492927058770002e-10  # ln2 = hi + lo, k hi exact
+    r2 = r * r
+    r4 = r2 * r2
+    # expm1(r) = r + r^2 (c_0 + c_1 r + ... + c_11 r^11), c_i = 1 / (i + 2)!, summed by Estrin's scheme
+    q0 = 1.0 / 2.0 + r * (1.0 / 6.0) + r2 * (1.0 / 24.0 + r * (1.0 / 120.0))
+    q1 = 1.0 / 720.0 + r * (1.0 / 5040.0) + r2 * (1.0 / 40320.0 + r * (1.0 / 362880.0))
+    q2 = 1.0 / 3628800.0 + r * (1.0 / 39916800.0) + r2 * (1.0 / 479001600.0 + r * (1.0 / 6227020800.0))
+    p = r + r2 * (q0 + r4 * (q1 + r4 * q2))
+    n = -k  # 2^k = 2^-n, n in [0, 58], from its binary digits (exact products)
+    s = 1.0
+    s = s * 2.3283064365386963e-10 if n >= 32.0 else s
+    n = n - 32.0 if n >= 32.0 else n
+    s = s * 1.52587890625e-05 if n >= 16.0 else s
+    n = n - 16.0 if n >= 16.0 else n
+    s = s * 0.00390625 if n >= 8.0 else s
+    n = n - 8.0 if n >= 8.0 else n
+    s = s * 0.0625 if n >= 4.0 else s
+    n = n - 4.0 if n >= 4.0 else n
+    s = s * 0.25 if n >= 2.0 else s
+    n = n - 2.0 if n >= 2.0 else n
+    s = s * 0.5 if n >= 1.0 else s
+    e = s * p + (s - 1.0)  # expm1(y)
+    return math.copysign(np.divide(-e, e + 2.0), z)  # e + 2 >= 1; np.divide: no zero check (vectorises)
+
+
+def _with_tanh(fn: Callable[..., Any], name: str, tanh: Callable[[float], float], doc: str) -> Callable[..., Any]:
+    """Formula ``fn`` itself (the same code object) with ``math.tanh`` bound to ``tanh``, as formula ``name``."""
+    tree_math = types.ModuleType(f"{__name__}.{name}_math")
+    tree_math.__dict__.update({k: v for k, v in vars(math).items() if not k.startswith("__")})
+    tree_math.tanh = tanh  # type: ignore[attr-defined]
+    clone = types.FunctionType(fn.__code__, {**fn.__globals__, "math": tree_math}, name, fn.__defaults__,
+                               fn.__closure__)
+    clone.__qualname__, clone.__module__, clone.__doc__ = name, fn.__module__, doc
+    return formula(clone)
+
+
+actor_forward_fast_tanh = _with_tanh(actor_forward, "actor_forward_fast_tanh", compiled(fast_tanh), """\
+:func:`actor_forward` with :func:`fast_tanh` for every tanh (hidden and output): the search tree's actor.
+
+The same source, code object and sums as :func:`actor_forward` (its code runs with ``math.tanh`` bound to the
+compiled :func:`fast_tanh`, which the kernels inline), so the two differ only by the tanh: by less than 1e-13
+m/s^2 on the shipped actor (``tests/test_mcts_fast.py``).
+""")
+"""The actor of the AK-HCFS search tree below its root with ``akhcfs.mcts_kernel: fast_tanh``."""
 
 
 @formula

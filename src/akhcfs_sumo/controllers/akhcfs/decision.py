@@ -5,7 +5,8 @@
    ``R_X(t) = sum_{j<=t} gamma^(j-1) r_X,j``. N is the first t with ``R_CACC(t) > R_TD3(t)``; if there is
    none, H = 0 and the TD3 action is used (Eq. 17's "else").
 2. The Kalman iteration gives P_N (:mod:`.kalman`).
-3. MCTS chooses the measurement noise R (:mod:`.mcts`), searching to depth N (or M; R21).
+3. MCTS chooses the measurement noise R (:mod:`.mcts`), searching to depth N (or M; R21); the kernel is
+   ``akhcfs.mcts_kernel`` (the lazy one by default: the reference's result with less work).
 4. Eqs. (16)-(17): ``H = P_N / (P_N + R)``, ``a = a_TD3 + H (a_CACC - a_TD3)``.
 """
 
@@ -18,7 +19,7 @@ import numpy as np
 
 from akhcfs_sumo.config import AKHCFSConfig
 from akhcfs_sumo.controllers.akhcfs.kalman import blend, kalman_gain, kalman_pn
-from akhcfs_sumo.controllers.akhcfs.mcts import SearchParams, mcts_search
+from akhcfs_sumo.controllers.akhcfs.mcts import SearchParams, mcts_search, mcts_search_lazy
 from akhcfs_sumo.controllers.cacc import cacc_acceleration
 from akhcfs_sumo.controllers.lookahead import (
     LookaheadParams,
@@ -50,6 +51,8 @@ class DecisionParams(NamedTuple):
     """the literal Kalman loop bound (R20)"""
     depth_m: bool
     """search to depth M instead of N (R21)"""
+    reference_search: bool
+    """run :func:`~.mcts.mcts_search` (Pseudo-code 4 as written) instead of :func:`~.mcts.mcts_search_lazy`"""
     search: SearchParams
     """the MCTS settings"""
 
@@ -57,9 +60,9 @@ class DecisionParams(NamedTuple):
 def decision_params(p: AKHCFSConfig) -> DecisionParams:
     """The decision record of an AK-HCFS configuration."""
     search = SearchParams(np.asarray(p.r_actions, dtype=np.float64), p.mcts_iterations, p.mcts_c, p.mcts_c_decay,
-                          p.mcts_random, p.gamma, p.mcts_reward == "jerk")
+                          p.mcts_random, p.gamma, p.mcts_reward == "jerk", p.mcts_kernel == "fast_tanh")
     return DecisionParams(p.gamma, p.q_measure, p.r_measure, p.a1, p.kalman_iterations == "loop_literal",
-                          p.mcts_depth == "M", search)
+                          p.mcts_depth == "M", p.mcts_kernel == "reference", search)
 
 
 class Workspace(NamedTuple):
@@ -112,7 +115,10 @@ def decide(x: Any, v: Any, a: Any, is_av: Any, ego: int, head_v: Any, p: Lookahe
         return
     p_n = kalman_pn(N, d.q, d.r_meas, d.a1, d.literal_loop)  # Pseudo-code 3
     depth = M if d.depth_m else N
-    j = mcts_search(xe, ve, ae, pred, depth, p_n, d.search, seed, net, ws.actor, p, ws.root_visits)  # Pseudo-code 4
+    if d.reference_search:  # Pseudo-code 4
+        j = mcts_search(xe, ve, ae, pred, depth, p_n, d.search, seed, net, ws.actor, p, ws.root_visits)
+    else:  # the same search, less work (akhcfs.mcts_kernel)
+        j = mcts_search_lazy(xe, ve, ae, pred, depth, p_n, d.search, seed, net, ws.actor, p, ws.root_visits)
     R = d.search.r_actions[j]
     H = kalman_gain(p_n, R)  # Eq. (17)
     out[0] = blend(a_td3, a_cacc, H)  # Eq. (16)
