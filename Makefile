@@ -22,8 +22,11 @@ WORKERS ?= 2
 BACKEND ?= process
 NAME ?= evaluation
 STRESS ?= 1
+STUDY_OUT ?=
+STUDY_SEEDS ?=
+QUICK ?=
 
-.PHONY: setup test test-fast lint experiment gui bench net data train evaluate help clean
+.PHONY: setup test test-fast lint experiment gui bench net data train evaluate study help clean
 
 help:
 	@echo "make experiment SCENARIO=HAAA CONTROLLER=cacc [EVENTS=N]   headless runs of every test event"
@@ -31,6 +34,7 @@ help:
 	@echo "make gui SCENARIO=HAAA EVENT=<id>                          one run in sumo-gui"
 	@echo "make evaluate [EVENTS=N WORKERS=2 BACKEND=process|ray]       the paper-scale sweep and its report"
 	@echo "make train [RESUME=1]                                      train and ship the TD3 policy"
+	@echo "make study [STUDY_SEEDS=0-4 WORKERS=2 BACKEND=.. QUICK=1]    TD3 spectrum: do the hybrids rescue it? (docs/study.md)"
 	@echo "make bench | lint | setup | net | data"
 
 $(STAMP): pyproject.toml setup.py
@@ -78,6 +82,12 @@ evaluate: $(if $(filter ray,$(BACKEND)),$(VENV)/.extras,$(STAMP))
 	$(AKHCFS) evaluate --controllers $(CONTROLLERS) --scenarios all --split $(SPLIT) $(if $(EVENTS),--events $(EVENTS)) \
 		--seeds $(SEEDS) --workers $(WORKERS) --backend $(BACKEND) --name $(NAME) $(if $(filter 1,$(STRESS)),--stress)
 	$(AKHCFS) report --name $(NAME)
+
+# Issue 10's study (docs/study.md): TD3 seeds (+ policy_delay 500), best/mid/last policies, td3/hcfs/akhcfs with each on
+# every test event x 15 scenarios, CACC twice; resumable (rerun the same command). QUICK=1: the tiny CI version.
+study: $(if $(filter ray,$(BACKEND)),$(VENV)/.extras,$(STAMP))
+	$(AKHCFS) study --workers $(WORKERS) --backend $(BACKEND) $(if $(STUDY_SEEDS),--seeds $(STUDY_SEEDS)) \
+		$(if $(STUDY_OUT),--out $(STUDY_OUT)) $(if $(filter 1,$(QUICK)),--quick)
 
 # Rebuild the SUMO network from its sources (tests check the committed one is what this produces).
 net: $(STAMP)

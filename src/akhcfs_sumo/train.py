@@ -7,7 +7,9 @@ model (``tests/test_cosim.py`` shows it equals SUMO to 1e-13 m), or by SUMO with
 
 Held-back train events (``holdout_fraction``) are evaluated noise-free at intervals in all 7 scenarios.
 Logs: TensorBoard scalars (if tensorboard is installed), ``train_log.csv``, ``learning_curve.png`` and
-``train.json`` (full hyperparameters, seed, code and data versions). Checkpoints (``checkpoint.pt`` +
+``train.json`` (full hyperparameters, seed, code and data versions). At every held-back evaluation the actor is
+also written to ``snapshots/step_<transitions>.pt`` (a policy file, ~11 kB), and the best one so far (fewest
+held-back collisions, then highest return) to ``best_policy.pt``. Checkpoints (``checkpoint.pt`` +
 ``trainer_state.json``) hold everything for an exact resume: networks, optimisers, replay buffer, RNG states,
 counters, and the episode in progress; ``--resume`` continues bit for bit.
 
@@ -316,6 +318,8 @@ class Trainer:
                "train_return": float(np.mean(recent)) if recent else math.nan, **ev,
                **{k: float(v) for k, v in losses.items()}, "steps_per_s": sps, "wall_s": self.wall_s}
         self.log.append(row)
+        if ev:  # every held-back evaluation's actor, so a policy from any point of the training can be kept
+            export_policy(self, self.out / "snapshots" / f"step_{self.agent.env_steps}.pt")
         if ev and (self.best is None or (row["eval_collisions"], -row["eval_mean_return"])
                    < (self.best["eval_collisions"], -self.best["eval_mean_return"])):
             self.best = {k: row[k] for k in ("env_steps", "eval_collisions", "eval_mean_return")}

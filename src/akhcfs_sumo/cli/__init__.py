@@ -23,6 +23,7 @@ train          ``akhcfs_sumo.cli.train:run``               TD3 training (torch, 
 bench          ``akhcfs_sumo.cli.bench:run``               the benchmarks
 scenarios      ``akhcfs_sumo.cli.scenarios:run``           the scenario names
 export-policy  ``akhcfs_sumo.cli.export:run``              an SB3 model / torch MLP as a policy file (torch)
+study          ``akhcfs_sumo.cli.study:run``               the TD3 spectrum study (training, sweeps, tables)
 =============  ==========================================  =================================================
 
 :data:`COMMANDS` is the one place where commands are loaded lazily: the parser sets each subcommand's ``func`` to
@@ -66,6 +67,7 @@ COMMANDS: dict[str, str] = {
     "bench": "akhcfs_sumo.cli.bench:run",
     "scenarios": "akhcfs_sumo.cli.scenarios:run",
     "export-policy": "akhcfs_sumo.cli.export:run",
+    "study": "akhcfs_sumo.cli.study:run",
 }
 """Each subcommand -> ``module:function`` that implements it (``function(args) -> int``), imported when it runs."""
 
@@ -194,6 +196,34 @@ def add_evaluate_parser(sub: Any) -> argparse.ArgumentParser:
     _add_policy(e)
     e.set_defaults(func=Command("evaluate"))
     return e
+
+
+def add_study_parser(sub: Any) -> argparse.ArgumentParser:
+    """Add the ``study`` subcommand (``akhcfs study``, docs/study.md)."""
+    st: argparse.ArgumentParser = sub.add_parser(
+        "study", help="a spectrum of TD3 policies and whether HCFS / AK-HCFS rescue them (issue 10; resumable)",
+        description="Train TD3 with every seed (and once with policy_delay 500), keep the best held-back, a middle "
+                    "and the last policy of each, run td3, hcfs and akhcfs with every one on all test events x 15 "
+                    "scenarios (plus CACC and the literal CACC), and write study.md, spectrum.csv, rescue.csv, "
+                    "the figure and study.json. Rerun the same command to continue an interrupted study.")
+    st.add_argument("--out", default=None, metavar="DIR",
+                    help="study folder (default experiments/results/study, with --quick .../study_quick)")
+    st.add_argument("--seeds", default=None, help="training seeds: 0-4 (default; --quick: 0-1), 0,1,2, ...")
+    st.add_argument("--delay-seed", type=int, default=None, metavar="S",
+                    help="seed of the policy_delay 500 training (default: the first seed)")
+    st.add_argument("--steps", type=int, default=None, metavar="N",
+                    help="AV transitions per training (default: controllers/td3.yaml's total_steps)")
+    st.add_argument("--quick", action="store_true",
+                    help="a tiny study for tests and CI (3000 transitions, 3 test events x 3 scenarios)")
+    st.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+                    help="trainings side by side, and the sweeps' worker processes")
+    st.add_argument("--backend", choices=SWEEP_BACKENDS, default="process",
+                    help="the sweeps' backend: process (multiprocessing) or ray")
+    st.add_argument("--batch", type=int, default=BATCH_SLOTS, metavar="B",
+                    help=f"runs each sweep worker steps together in one SUMO simulation (default {BATCH_SLOTS})")
+    st.add_argument("--no-progress", action="store_true", help="no progress bars (the phase lines stay)")
+    st.set_defaults(func=Command("study"))
+    return st
 
 
 def add_report_parser(sub: Any) -> argparse.ArgumentParser:
@@ -349,6 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_evaluate_parser(sub)
     add_report_parser(sub)
+    add_study_parser(sub)
 
     bn = sub.add_parser("bench", help="run the benchmarks (writes benchmarks/results.json and RESULTS.md)")
     bn.add_argument("--quick", action="store_true",

@@ -1,0 +1,192 @@
+"""The study's page (``study.md``) and figure (``hybrid_vs_td3.png``), from its two tables.
+
+Everything written here is generated from the tables (:mod:`akhcfs_sumo.study.stats`); the page has no sentence
+written by hand. A collision count is shown as ``count [2.5 %, 97.5 %]`` of the event bootstrap.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+
+from akhcfs_sumo.io import atomic_write_bytes
+from akhcfs_sumo.report.render import md_table
+from akhcfs_sumo.study.stats import BOOT_SEED, HYBRIDS, METRICS, N_BOOT
+
+NAMES = {"td3": "TD3", "hcfs": "HCFS", "akhcfs": "AK-HCFS", "cacc": "CACC"}
+"""how the page names the controllers"""
+FIGURE = "hybrid_vs_td3.png"
+"""file name of the figure"""
+
+
+def ci(r: Any, m: str, nd: int = 0) -> str:
+    """``value [lo, hi]`` of column ``m`` of row ``r`` with ``nd`` decimals (``-`` when NaN)."""
+    v = r[m]
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return f"{v:.{nd}f} [{r[f'{m}_lo']:.{nd}f}, {r[f'{m}_hi']:.{nd}f}]"
+
+
+def _num(v: Any, nd: int = 1) -> str:
+    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{nd}f}"
+
+
+def spectrum_lines(spec: pd.DataFrame) -> list[str]:
+    """The collision table: one line per policy (TD3, HCFS, AK-HCFS), then the CACC sweeps."""
+    pol = spec[spec["controller"] != "cacc"]
+    rows = []
+    for name, g in pol.groupby("policy", sort=False):
+        by = {r["controller"]: r for _, r in g.iterrows()}
+        first = g.iloc[0]
+        held = (f"{first['heldback_collisions']:.0f} / {first['heldback_runs']:.0f}"
+                if math.isfinite(first["heldback_collisions"]) else "-")
+        same = f" (= {first['same_as']})" if first["same_as"] else ""
+        rows.append([f"{name}{same}", str(int(first["env_steps"])), held, _num(first["heldback_return"]),
+                     str(int(by["td3"]["runs"])) if "td3" in by else "-",
+                     *[ci(by[c], "collisions") if c in by else "-" for c in ("td3", *HYBRIDS)]])
+    header = ["policy", "trained", "held-back collisions / runs", "held-back return", "test runs",
+              *[f"{NAMES[c]} collisions" for c in ("td3", *HYBRIDS)]]
+    out = [md_table(header, rows, 0), ""]
+    cacc = spec[spec["controller"] == "cacc"]
+    if len(cacc):
+        out += ["CACC alone (no policy; `cacc_literal`: standstill gap 0, R7):", "",
+                md_table(["sweep", "test runs", "CACC collisions"],
+                         [[str(r["policy"]), str(int(r["runs"])), ci(r, "collisions")] for _, r in cacc.iterrows()],
+                         0)]
+    return out
+
+
+def rescue_lines(rescue: pd.DataFrame) -> list[str]:
+    """The paired table and, per hybrid, what it computes to over the spectrum."""
+    rows = []
+    for _, r in rescue.iterrows():
+        rows.append([str(r["policy"]), NAMES[str(r["hybrid"])], str(int(r["pairs"])), str(int(r["td3_collisions"])),
+                     str(int(r["hybrid_collisions"])), str(int(r["both"])), ci(r, "rescued"), ci(r, "harmed"),
+                     ci(r, "net")])
+    header = ["policy", "hybrid", "paired runs", "TD3 collisions", "hybrid collisions", "both collide",
+              "rescued", "harmed", "hybrid - TD3"]
+    out = [md_table(header, rows, 0), ""]
+    first = rescue[rescue["same_as"] == ""] if "same_as" in rescue else rescue
+    for h in HYBRIDS:
+        g = first[first["hybrid"] == h]
+        if not len(g):
+            continue
+        fewer = int((g["net_hi"] < 0).sum())
+        more = int((g["net_lo"] > 0).sum())
+        out.append(f"- {NAMES[h]} over the {len(g)} distinct policies: fewer collisions than TD3 alone with "
+                   f"{int((g['net'] < 0).sum())}, as many with {int((g['net'] == 0).sum())}, more with "
+                   f"{int((g['net'] > 0).sum())}; the 95 % interval of the difference is below 0 for {fewer} and "
+                   f"above 0 for {more}; in all, {int(g['rescued'].sum())} of the {int(g['td3_collisions'].sum())} "
+                   f"TD3 collisions rescued, harmed in {int(g['harmed'].sum())} runs.")
+    return out
+
+
+def metric_lines(spec: pd.DataFrame) -> list[str]:
+    """The AV metrics with intervals: one line per policy and controller."""
+    rows = []
+    for _, r in spec.iterrows():
+        rows.append([str(r["policy"]), NAMES[str(r["controller"])],
+                     *[f"{ci(r, m, 3)} (n {int(r[f'n_{m}'])})" if m == "mean_ttc" else ci(r, m, 3)
+                       for m in METRICS]])
+    return [md_table(["policy", "controller", *METRICS.values()], rows, 3)]
+
+
+def wall_lines(walls: dict[str, float], trainings: Sequence[dict[str, Any]], sweeps: dict[str, Any]) -> list[str]:
+    """Wall times: the phases of this invocation, every training, every sweep."""
+    out = [md_table(["phase", "this invocation [s]"], [[k, f"{v:.1f}"] for k, v in walls.items()], 1), ""]
+    out.append("Trainings (the trainer's own wall time, over all its resumes): " + ", ".join(
+        f"{t['name']} {_num(t.get('train_wall_s'), 0)} s" for t in trainings) + ".")
+    out.append("")
+    out.append("Sweeps (this invocation; 0 runs run now = already done): " + ", ".join(
+        f"{k} {v.get('n_run_now', 0)} runs in {v.get('call_wall_s', 0):.0f} s" for k, v in sweeps.items()) + ".")
+    return out
+
+
+def study_markdown(spec: pd.DataFrame, rescue: pd.DataFrame, info: dict[str, Any]) -> str:
+    """The whole page."""
+    s = info["settings"]
+    L = ["# Does the hybrid rescue TD3? (`akhcfs study`)", "",
+         "Generated by `akhcfs study` from the sweeps under `eval/` (runs.csv, results.csv) and the trainings under "
+         "`train/`; no sentence on this page is written by hand. Tables: `spectrum.csv`, `rescue.csv`; "
+         "provenance: `study.json`.", "",
+         f"- code version {info['code_version']}, data version {info['data_version']}"
+         + (" -- **quick**: a smoke test, its numbers mean nothing" if s["quick"] else ""),
+         f"- trainings: {', '.join(t['name'] for t in info['trainings'])} "
+         f"({info['trainings'][0]['total_steps']} transitions each; d500: td3.policy_delay 500, R16)",
+         f"- test runs per controller and policy: {info['n_events']} test events x {len(s['scenarios'])} scenarios "
+         f"x seed 0",
+         f"- intervals: 95 % percentile bootstrap over the events ({N_BOOT} resamples, seed {BOOT_SEED}; every run "
+         "of a drawn event comes with it)", "",
+         "## Selection rules (fixed before running)", "",
+         "- `<training>_best`: the held-back evaluation (train events held back from training, never the test "
+         "split) with the fewest collisions, then the highest mean return, ties to the earlier one",
+         "- `<training>_mid`: the snapshot nearest half the training's transitions (ties: the earlier one)",
+         "- `<training>_last`: the last snapshot", "- a policy with the same weights as an earlier one is shown as "
+         "`(= earlier)` and evaluated once", "",
+         "## Collisions (runs with a collision)", "", *spectrum_lines(spec), "",
+         "## Rescued and harmed (paired: the same event, scenario and seed)", "",
+         "rescued: TD3 alone collides and the hybrid does not; harmed: the hybrid collides and TD3 alone does not; "
+         "hybrid - TD3 = harmed - rescued.", "", *rescue_lines(rescue), "",
+         "## Hybrid against TD3 collisions across the spectrum", "",
+         f"![hybrid vs TD3]({FIGURE})", "",
+         "## AV metrics (mean over the AVs of every run, 95 % intervals)", "",
+         "mean TTC: each AV's mean TTC over its steps with 0 <= TTC <= 2.7 s (AVs never in that range left out, n: "
+         "AVs counted).", "", *metric_lines(spec), "",
+         "## Wall times", "", *wall_lines(info["walls"], info["trainings"], info["sweeps"]), ""]
+    return "\n".join(L)
+
+
+def draw_figure(spec: pd.DataFrame, path: Path) -> Path:
+    """Hybrid collisions against TD3 collisions, one point per distinct policy and hybrid, with the diagonal."""
+    pol = spec[(spec["controller"] != "cacc") & (spec["same_as"] == "")]
+    fig = Figure(figsize=(6.4, 5.6))
+    ax = fig.subplots()
+    top = 1.0
+    for h, marker, colour in (("hcfs", "s", "tab:blue"), ("akhcfs", "o", "tab:red")):
+        xs: list[float] = []
+        ys: list[float] = []
+        xerr: list[list[float]] = [[], []]
+        yerr: list[list[float]] = [[], []]
+        labels: list[str] = []
+        for name, g in pol.groupby("policy", sort=False):
+            by = {r["controller"]: r for _, r in g.iterrows()}
+            if "td3" not in by or h not in by:
+                continue
+            t, y = by["td3"], by[h]
+            xs.append(t["collisions"])
+            ys.append(y["collisions"])
+            xerr[0].append(t["collisions"] - t["collisions_lo"])
+            xerr[1].append(t["collisions_hi"] - t["collisions"])
+            yerr[0].append(y["collisions"] - y["collisions_lo"])
+            yerr[1].append(y["collisions_hi"] - y["collisions"])
+            labels.append(str(name))
+            top = max(top, t["collisions_hi"], y["collisions_hi"])
+        if xs:
+            ax.errorbar(xs, ys, xerr=np.array(xerr), yerr=np.array(yerr), fmt=marker, color=colour, ms=5,
+                        capsize=2, lw=0.8, alpha=0.85, label=NAMES[h])
+            for x, y_, lab in zip(xs, ys, labels, strict=True):
+                ax.annotate(lab, (x, y_), fontsize=6, xytext=(3, 3), textcoords="offset points")
+    for (_, r), style in zip(spec[spec["controller"] == "cacc"].iterrows(), ("--", ":"), strict=False):
+        ax.axhline(r["collisions"], color="0.4", ls=style, lw=1, label=f"{r['policy']} ({r['collisions']:.0f})")
+        top = max(top, r["collisions"])
+    lim = top * 1.08 + 1
+    ax.plot([0, lim], [0, lim], color="0.6", lw=1, label="hybrid = TD3")
+    ax.set_xlim(-0.02 * lim, lim)
+    ax.set_ylim(-0.02 * lim, lim)
+    ax.set_xlabel("TD3 alone: test runs with a collision")
+    ax.set_ylabel("hybrid with the same policy: test runs with a collision")
+    ax.set_title("Does the hybrid rescue TD3? (95 % event-bootstrap intervals)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    atomic_write_bytes(path, buf.getvalue())
+    return path

@@ -1,0 +1,182 @@
+"""``akhcfs study``: the four phases, each skipping what an earlier invocation finished.
+
+1. **train** -- every training of :func:`~akhcfs_sumo.study.plan.training_specs` (:mod:`.training`);
+2. **policies** -- best / mid / last of each (:func:`~akhcfs_sumo.study.plan.select_policies`), copied to
+   ``<out>/policies/<name>.pt``;
+3. **evaluate** -- one sweep per distinct policy, and the two CACC sweeps (:mod:`.evaluation`);
+4. **analyse** -- ``spectrum.csv``, ``rescue.csv``, ``hybrid_vs_td3.png``, ``study.md`` (:mod:`.stats`,
+   :mod:`.render`) and ``study.json`` (settings, seeds, code and data versions, policies, wall times per phase, and
+   every earlier invocation's).
+
+A folder holds one study scope (:meth:`~akhcfs_sumo.study.plan.StudySettings.scope`: quick or not, transitions,
+events, scenarios); more seeds may be added to it later.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from akhcfs_sumo.data.build import load_data
+from akhcfs_sumo.errors import UserError
+from akhcfs_sumo.io import atomic_write_json, atomic_write_text
+from akhcfs_sumo.provenance import code_version, now_iso
+from akhcfs_sumo.sim.batch import DEFAULT_SLOTS
+from akhcfs_sumo.study.evaluation import evaluate_cacc, evaluate_policy
+from akhcfs_sumo.study.plan import (
+    CACC_RUNS,
+    PolicyChoice,
+    StudySettings,
+    mark_duplicates,
+    select_policies,
+    training_specs,
+    weights_hash,
+)
+from akhcfs_sumo.study.render import FIGURE, draw_figure, study_markdown
+from akhcfs_sumo.study.stats import EventBootstrap, check_tables, controller_row, policy_tables
+from akhcfs_sumo.study.training import run_trainings
+from akhcfs_sumo.sweep import load_tables, select_events
+
+POLICY_COLUMNS = ["policy", "training", "seed", "kind", "policy_delay", "env_steps", "heldback_collisions",
+                  "heldback_runs", "heldback_return", "same_as"]
+"""the columns of ``spectrum.csv`` and ``rescue.csv`` that say which policy a row is about"""
+
+
+def check_scope(out: Path, settings: StudySettings) -> dict[str, Any]:
+    """The folder's earlier ``study.json`` (empty if none); UserError if it holds a study of another scope."""
+    p = out / "study.json"
+    if not p.is_file():
+        return {}
+    try:
+        old = json.loads(p.read_text())
+    except (OSError, ValueError):
+        return {}
+    if old.get("scope") != json.loads(json.dumps(settings.scope())):
+        raise UserError(f"{out} holds a study of another scope ({old.get('scope')}); use another --out")
+    return dict(old)
+
+
+def collect_policies(out: Path, specs: list[Any], trainings: list[dict[str, Any]]) -> list[PolicyChoice]:
+    """Phase 2: the policies of every training, marked where duplicated, copied to ``<out>/policies/``."""
+    policies: list[PolicyChoice] = []
+    for spec, tr in zip(specs, trainings, strict=True):
+        policies += select_policies(out / "train" / spec.name, spec, int(tr["total_steps"]), int(tr["policy_delay"]))
+    mark_duplicates(policies)
+    (out / "policies").mkdir(parents=True, exist_ok=True)
+    for p in policies:
+        dest = out / "policies" / f"{p.name}.pt"
+        if not dest.is_file() or weights_hash(dest) != p.weights:
+            shutil.copyfile(p.source, dest)
+        p.file = str(dest)
+    return policies
+
+
+def analyse(out: Path, policies: list[PolicyChoice], event_ids: list[str]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Phase 4's tables: ``spectrum`` (per policy and controller, and the CACC sweeps) and ``rescue``."""
+    boot = EventBootstrap(event_ids)
+    spec_rows: list[dict[str, Any]] = []
+    rescue_rows: list[dict[str, Any]] = []
+    for p in policies:
+        t = load_tables(out / "eval" / (p.same_as or p.name))
+        rows, rescue = policy_tables(boot, t["runs"], t["results"])
+        meta = {k: getattr(p, k) if k != "policy" else p.name for k in POLICY_COLUMNS}
+        spec_rows += [{**meta, **r} for r in rows]
+        rescue_rows += [{**meta, **r} for r in rescue]
+    for name in CACC_RUNS:
+        t = load_tables(out / "eval" / name)
+        meta = dict.fromkeys(POLICY_COLUMNS, "")
+        meta.update({"policy": name, "seed": -1, "policy_delay": -1, "env_steps": 0,
+                     "heldback_collisions": float("nan"), "heldback_runs": float("nan"),
+                     "heldback_return": float("nan")})
+        spec_rows.append({**meta, **controller_row(boot, t["runs"], t["results"], "cacc")})
+    return pd.DataFrame(spec_rows), pd.DataFrame(rescue_rows)
+
+
+def run_study(settings: StudySettings, out_dir: str | Path, *, workers: int = 2, backend: str = "process",
+              batch: int = DEFAULT_SLOTS, progress: bool = True, data: str | None = None,
+              log: Callable[[str], None] = print) -> dict[str, Any]:
+    """Run (or continue) the study in ``out_dir``; its ``study.json`` record (also written there)."""
+    if workers < 1:
+        raise UserError(f"--workers must be >= 1, got {workers}")
+    out = Path(out_dir).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    old = check_scope(out, settings)
+    started, t_all = now_iso(), time.perf_counter()
+    walls: dict[str, float] = {}
+    info: dict[str, Any] = {"command": "study", "status": "running", "started": started,
+                            "scope": settings.scope(), "settings": {**settings.scope(), "seeds": list(settings.seeds),
+                                                                    "train_overrides": settings.train_overrides()},
+                            "workers": workers, "backend": backend, "batch": batch, "code_version": code_version(),
+                            "history": list(old.get("history", []))}
+    cat = load_data(data)
+    events = select_events(cat, "test", settings.n_events(), None)
+    scenarios = settings.scenarios()
+    info.update({"data_version": cat.data_version, "n_events": len(events), "event_ids": [e.event_id for e in events]})
+    atomic_write_json(out / "study.json", info)
+
+    t = time.perf_counter()
+    specs = training_specs(settings)
+    log(f"study: phase 1/4 train -- {len(specs)} trainings into {out / 'train'}")
+    trainings = run_trainings(settings, specs, out / "train", workers, data, progress, log)
+    walls["train"] = time.perf_counter() - t
+    info["trainings"] = trainings
+
+    t = time.perf_counter()
+    log("study: phase 2/4 policies -- best, mid and last of every training")
+    policies = collect_policies(out, specs, trainings)
+    distinct = [p for p in policies if not p.same_as]
+    log(f"study: {len(policies)} policies ({len(distinct)} distinct) in {out / 'policies'}"
+        + "".join(f"; {p.name} = {p.same_as}" for p in policies if p.same_as))
+    walls["policies"] = time.perf_counter() - t
+    info["policies"] = [p.as_dict() for p in policies]
+
+    t = time.perf_counter()
+    kw: dict[str, Any] = {"workers": workers, "backend": backend, "batch": batch, "progress": progress,
+                          "data_info": {"data": data or "data/catalogue", "data_version": cat.data_version,
+                                        "split": "test", "n_events_selected": len(events)}}
+    n_sweeps = len(distinct) + len(CACC_RUNS)
+    log(f"study: phase 3/4 evaluate -- {n_sweeps} sweeps of {len(events)} test events x {len(scenarios)} scenarios")
+    sweeps: dict[str, Any] = {}
+    for i, p in enumerate(distinct, start=1):
+        log(f"study: evaluate {i}/{n_sweeps} {p.name}: td3, hcfs, akhcfs")
+        sweeps[p.name] = evaluate_policy(Path(p.file), events, scenarios, out / "eval" / p.name, **kw)
+        log(_sweep_line(p.name, sweeps[p.name]))
+    for j, (name, overrides) in enumerate(CACC_RUNS.items(), start=len(distinct) + 1):
+        log(f"study: evaluate {j}/{n_sweeps} {name}: cacc" + (f" ({', '.join(overrides)})" if overrides else ""))
+        sweeps[name] = evaluate_cacc(overrides, events, scenarios, out / "eval" / name, **kw)
+        log(_sweep_line(name, sweeps[name]))
+    walls["evaluate"] = time.perf_counter() - t
+    info["sweeps"] = sweeps
+
+    t = time.perf_counter()
+    log("study: phase 4/4 analyse")
+    spectrum, rescue = analyse(out, policies, [e.event_id for e in events])
+    bad = check_tables(spectrum, rescue)
+    if bad:
+        raise RuntimeError("study tables are inconsistent (a bug): " + "; ".join(bad[:5]))
+    atomic_write_text(out / "spectrum.csv", spectrum.to_csv(index=False, float_format="%.6g"))
+    atomic_write_text(out / "rescue.csv", rescue.to_csv(index=False, float_format="%.6g"))
+    draw_figure(spectrum, out / FIGURE)
+    walls["analyse"] = time.perf_counter() - t
+    walls["total"] = time.perf_counter() - t_all
+    info["walls"] = {k: round(v, 2) for k, v in walls.items()}
+    info["n_failed_runs"] = int(sum(s.get("n_failed", 0) for s in sweeps.values()))
+    info.update({"status": "complete", "finished": now_iso()})
+    info["history"].append({"started": started, "finished": info["finished"], "code_version": info["code_version"],
+                            "walls": info["walls"], "seeds": list(settings.seeds)})
+    atomic_write_text(out / "study.md", study_markdown(spectrum, rescue, info))
+    atomic_write_json(out / "study.json", info)
+    log(f"study: done in {walls['total']:.0f} s -- {out / 'study.md'}")
+    return info
+
+
+def _sweep_line(name: str, s: dict[str, Any]) -> str:
+    """One progress line for a finished sweep."""
+    return (f"study:   {name}: {s['n_ok']} of {s['n_tasks']} runs ({s['n_run_now']} run now, {s['n_failed']} failed) "
+            f"in {s['call_wall_s']:.0f} s; {s['n_collision_runs']} with a collision")

@@ -1,0 +1,169 @@
+"""The study's numbers: collisions, paired rescue / harm and AV metrics, with bootstrap intervals over events.
+
+Every interval is a percentile bootstrap over the *events* (the unit that was sampled from the data): the events
+are drawn with replacement :data:`N_BOOT` times with a generator seeded by :data:`BOOT_SEED`, every run of a drawn
+event (all its scenarios) comes with it, and the statistic is recomputed; the interval is the 2.5th and 97.5th
+percentile of the :data:`N_BOOT` values. The same draws serve every policy and controller of a study, so their
+intervals are comparable. Counts are sums over the drawn events; means (TTC, |jerk|, speed) are the mean over the
+AVs of the drawn events' runs (each AV's per-run value as the sweep's ``results.csv`` holds it).
+
+The paired comparison takes the runs that both TD3 and the hybrid finished, matched on (event, scenario, seed):
+*rescued* = TD3 collides and the hybrid does not, *harmed* = the hybrid collides and TD3 does not, so over the
+pairs ``hybrid collisions - TD3 collisions = harmed - rescued``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+N_BOOT = 2000
+"""bootstrap resamples of the events"""
+BOOT_SEED = 20_240_610
+"""seed of the bootstrap's generator (fixed: the same draws for every policy and every rerun)"""
+RUN_KEYS = ["event_id", "scenario", "seed"]
+"""what identifies one run of a controller (the pairing of the paired comparison)"""
+METRICS = {"mean_ttc": "mean TTC in 0-2.7 s [s]", "mean_abs_jerk": "mean |jerk| [m/s^3]",
+           "mean_speed": "mean speed [m/s]"}
+"""AV metrics of the sweep's ``results.csv`` that the study reports, with their labels"""
+HYBRIDS = ("hcfs", "akhcfs")
+"""the controllers compared with TD3 alone"""
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A point estimate and its bootstrap 95 % interval."""
+
+    value: float
+    lo: float
+    hi: float
+
+    def as_dict(self, prefix: str) -> dict[str, float]:
+        """``{prefix: value, prefix_lo: lo, prefix_hi: hi}``."""
+        return {prefix: self.value, f"{prefix}_lo": self.lo, f"{prefix}_hi": self.hi}
+
+
+class EventBootstrap:
+    """Percentile bootstrap over a fixed list of events: one matrix of draws, reused for every statistic."""
+
+    def __init__(self, event_ids: Sequence[str], n_boot: int = N_BOOT, seed: int = BOOT_SEED) -> None:
+        self.event_ids = list(dict.fromkeys(str(e) for e in event_ids))
+        n = len(self.event_ids)
+        if n == 0:
+            raise ValueError("the bootstrap needs at least one event")
+        self.index = {e: i for i, e in enumerate(self.event_ids)}
+        draws = np.random.default_rng(seed).integers(0, n, size=(n_boot, n))
+        flat = (draws + n * np.arange(n_boot)[:, None]).ravel()
+        self.weights = np.bincount(flat, minlength=n_boot * n).reshape(n_boot, n).astype(float)
+        """(n_boot, n_events): how often each event is in each resample"""
+
+    def per_event(self, df: pd.DataFrame, column: str) -> np.ndarray:
+        """Sum of ``df[column]`` per event, aligned with :attr:`event_ids` (events without rows: 0)."""
+        out = np.zeros(len(self.event_ids))
+        if len(df):
+            sums = df.groupby(df["event_id"].astype(str))[column].sum()
+            for e, v in sums.items():
+                if e in self.index:
+                    out[self.index[str(e)]] = float(v)
+        return out
+
+    def count(self, per_event: np.ndarray) -> Estimate:
+        """The total of a per-event count, and its interval."""
+        boot = self.weights @ per_event
+        lo, hi = np.percentile(boot, [2.5, 97.5])
+        return Estimate(float(per_event.sum()), float(lo), float(hi))
+
+    def mean(self, sums: np.ndarray, counts: np.ndarray) -> Estimate:
+        """A mean over items grouped by event (``sums`` / ``counts`` per event), and its interval; NaN if empty."""
+        total = counts.sum()
+        if total <= 0:
+            return Estimate(math.nan, math.nan, math.nan)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            boot = (self.weights @ sums) / (self.weights @ counts)
+        boot = boot[np.isfinite(boot)]
+        lo, hi = np.percentile(boot, [2.5, 97.5]) if boot.size else (math.nan, math.nan)
+        return Estimate(float(sums.sum() / total), float(lo), float(hi))
+
+
+def collision_runs(runs: pd.DataFrame, controller: str) -> pd.DataFrame:
+    """One row per run of ``controller``: the :data:`RUN_KEYS` and ``collision`` (0/1)."""
+    g = runs[runs["controller"] == controller]
+    return pd.DataFrame({**{k: g[k].astype(str) if k != "seed" else g[k].astype(int) for k in RUN_KEYS},
+                         "collision": g["collision"].astype(bool).astype(int)})
+
+
+def controller_row(boot: EventBootstrap, runs: pd.DataFrame, results: pd.DataFrame, controller: str
+                   ) -> dict[str, Any]:
+    """Runs, collisions (with interval) and the AV metrics (with intervals) of one controller of one sweep."""
+    cr = collision_runs(runs, controller)
+    row: dict[str, Any] = {"controller": controller, "runs": len(cr)}
+    row.update(boot.count(boot.per_event(cr, "collision")).as_dict("collisions"))
+    av = results[(results["controller"] == controller) & (results["kind"] == "A")]
+    for m in METRICS:
+        vals = av[["event_id", m]].copy()
+        vals[m] = pd.to_numeric(vals[m], errors="coerce")
+        vals = vals[np.isfinite(vals[m])]
+        vals["one"] = 1.0
+        row.update(boot.mean(boot.per_event(vals, m), boot.per_event(vals, "one")).as_dict(m))
+        row[f"n_{m}"] = len(vals)
+    return row
+
+
+def rescue_row(boot: EventBootstrap, runs: pd.DataFrame, hybrid: str, base: str = "td3") -> dict[str, Any]:
+    """The paired comparison of ``hybrid`` with ``base`` (TD3 alone) on the runs both finished."""
+    a = collision_runs(runs, base).rename(columns={"collision": "c_base"})
+    b = collision_runs(runs, hybrid).rename(columns={"collision": "c_hyb"})
+    p = a.merge(b, on=RUN_KEYS, how="inner")
+    p["rescued"] = ((p["c_base"] == 1) & (p["c_hyb"] == 0)).astype(int)
+    p["harmed"] = ((p["c_base"] == 0) & (p["c_hyb"] == 1)).astype(int)
+    p["both"] = ((p["c_base"] == 1) & (p["c_hyb"] == 1)).astype(int)
+    p["net"] = p["c_hyb"] - p["c_base"]
+    row: dict[str, Any] = {"hybrid": hybrid, "pairs": len(p), "td3_collisions": int(p["c_base"].sum()),
+                           "hybrid_collisions": int(p["c_hyb"].sum()), "both": int(p["both"].sum())}
+    for k in ("rescued", "harmed", "net"):
+        row.update(boot.count(boot.per_event(p, k)).as_dict(k))
+    row["rescued_share"] = row["rescued"] / row["td3_collisions"] if row["td3_collisions"] else math.nan
+    return row
+
+
+def policy_tables(boot: EventBootstrap, runs: pd.DataFrame, results: pd.DataFrame,
+                  controllers: Sequence[str] = ("td3", *HYBRIDS)) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """For one policy's sweep: the per-controller rows and the per-hybrid rescue rows."""
+    rows = [controller_row(boot, runs, results, c) for c in controllers]
+    rescue = [rescue_row(boot, runs, h) for h in HYBRIDS if h in controllers and "td3" in controllers]
+    return rows, rescue
+
+
+def check_tables(spectrum: pd.DataFrame, rescue: pd.DataFrame) -> list[str]:
+    """What is inconsistent in the two tables (empty: nothing); the study refuses to write a table that is not.
+
+    Counts within their runs; every interval around its point estimate; rescued <= TD3 collisions, harmed <=
+    hybrid collisions, both + rescued = TD3 collisions, both + harmed = hybrid collisions (over the pairs).
+    """
+    bad: list[str] = []
+    tol = 1e-9
+    for _, r in spectrum.iterrows():
+        who = f"{r['policy']}/{r['controller']}"
+        if not 0 <= r["collisions"] <= r["runs"]:
+            bad.append(f"{who}: {r['collisions']} collisions in {r['runs']} runs")
+        for m in ("collisions", *METRICS):
+            v, lo, hi = r[m], r[f"{m}_lo"], r[f"{m}_hi"]
+            if math.isfinite(v) and not lo - tol <= v <= hi + tol:
+                bad.append(f"{who}: {m} {v} outside its interval [{lo}, {hi}]")
+    for _, r in rescue.iterrows():
+        who = f"{r['policy']}/{r['hybrid']}"
+        if r["rescued"] > r["td3_collisions"] or r["harmed"] > r["hybrid_collisions"]:
+            bad.append(f"{who}: rescued {r['rescued']} / harmed {r['harmed']} exceed the collisions")
+        if r["both"] + r["rescued"] != r["td3_collisions"] or r["both"] + r["harmed"] != r["hybrid_collisions"]:
+            bad.append(f"{who}: both + rescued / harmed do not add up to the collisions")
+        if r["net"] != r["harmed"] - r["rescued"]:
+            bad.append(f"{who}: net {r['net']} != harmed - rescued")
+        for m in ("rescued", "harmed", "net"):
+            if not r[f"{m}_lo"] - tol <= r[m] <= r[f"{m}_hi"] + tol:
+                bad.append(f"{who}: {m} {r[m]} outside its interval")
+    return bad

@@ -1,0 +1,167 @@
+"""``akhcfs study`` (issue 10): the statistics on known tables, and the whole ``--quick`` study end to end.
+
+The end-to-end tests run the quick study once (one seed + the policy_delay 500 training, 3000 transitions each,
+3 test events x 3 scenarios; about a minute) and check the tables against the sweeps' own runs.csv, the policy
+selection against the trainings' logs, the provenance, the resume (a rerun trains and simulates nothing and writes
+the same tables) and the scope refusal.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from akhcfs_sumo.cli import main
+from akhcfs_sumo.study.plan import StudySettings, snapshots, training_specs
+from akhcfs_sumo.study.stats import EventBootstrap, check_tables, controller_row, rescue_row
+
+
+def _runs(controller: str, collisions: dict[tuple[str, str], bool]) -> pd.DataFrame:
+    return pd.DataFrame([{"controller": controller, "event_id": e, "scenario": s, "seed": 0, "collision": c}
+                         for (e, s), c in collisions.items()])
+
+
+def test_bootstrap_counts_and_intervals():
+    boot = EventBootstrap(["a", "b", "c", "d"], n_boot=500, seed=1)
+    assert boot.weights.shape == (500, 4) and np.all(boot.weights.sum(axis=1) == 4)
+    est = boot.count(np.array([0.0, 0.0, 0.0, 0.0]))
+    assert (est.value, est.lo, est.hi) == (0.0, 0.0, 0.0)
+    est = boot.count(np.array([1.0, 1.0, 1.0, 1.0]))  # every event alike: no uncertainty
+    assert (est.value, est.lo, est.hi) == (4.0, 4.0, 4.0)
+    est = boot.count(np.array([3.0, 0.0, 0.0, 0.0]))
+    assert est.value == 3.0 and est.lo == 0.0 and est.hi >= 6.0
+    again = EventBootstrap(["a", "b", "c", "d"], n_boot=500, seed=1)  # a fixed seed: the same draws
+    assert np.array_equal(again.weights, boot.weights)
+    m = boot.mean(np.array([2.0, 4.0, 0.0, 0.0]), np.array([1.0, 1.0, 0.0, 0.0]))
+    assert m.value == pytest.approx(3.0) and 2.0 <= m.lo <= 3.0 <= m.hi <= 4.0
+
+
+def test_rescue_counts_are_paired_per_run():
+    scen = ["HAAA", "AAAA"]
+    td3 = {("a", "HAAA"): True, ("a", "AAAA"): True, ("b", "HAAA"): False, ("b", "AAAA"): True,
+           ("c", "HAAA"): False, ("c", "AAAA"): False}
+    hyb = {("a", "HAAA"): False, ("a", "AAAA"): True, ("b", "HAAA"): True, ("b", "AAAA"): False,
+           ("c", "HAAA"): False, ("c", "AAAA"): False}
+    runs = pd.concat([_runs("td3", td3), _runs("akhcfs", hyb)])
+    boot = EventBootstrap(["a", "b", "c"], n_boot=300)
+    r = rescue_row(boot, runs, "akhcfs")
+    assert (r["pairs"], r["td3_collisions"], r["hybrid_collisions"], r["both"]) == (6, 3, 2, 1)
+    assert (r["rescued"], r["harmed"], r["net"]) == (2, 1, -1)
+    assert r["rescued_lo"] <= 2 <= r["rescued_hi"] and r["rescued_share"] == pytest.approx(2 / 3)
+    # a run only one of the two finished is not paired
+    runs2 = runs[~((runs["controller"] == "akhcfs") & (runs["event_id"] == "a") & (runs["scenario"] == scen[0]))]
+    r2 = rescue_row(boot, runs2, "akhcfs")
+    assert (r2["pairs"], r2["td3_collisions"], r2["rescued"]) == (5, 2, 1)
+    res = pd.DataFrame([{"controller": "akhcfs", "event_id": e, "kind": k, "mean_ttc": t, "mean_abs_jerk": 1.0,
+                         "mean_speed": 10.0} for e, k, t in (("a", "A", 1.0), ("a", "H", 9.0), ("b", "A", math.nan),
+                                                             ("c", "A", 2.0))])
+    row = controller_row(boot, runs, res, "akhcfs")
+    assert row["runs"] == 6 and row["collisions"] == 2
+    assert row["mean_ttc"] == pytest.approx(1.5) and row["n_mean_ttc"] == 2  # AVs only, NaN left out
+    assert row["mean_speed"] == row["mean_speed_lo"] == row["mean_speed_hi"] == 10.0
+
+
+def test_check_tables_finds_inconsistencies():
+    spec = pd.DataFrame([{"policy": "p", "controller": "td3", "runs": 5, "collisions": 7, "collisions_lo": 0,
+                          "collisions_hi": 9, **{f"{m}{s}": 1.0 for m in ("mean_ttc", "mean_abs_jerk", "mean_speed")
+                                                 for s in ("", "_lo", "_hi")}}])
+    rescue = pd.DataFrame([{"policy": "p", "hybrid": "hcfs", "td3_collisions": 2, "hybrid_collisions": 1, "both": 1,
+                            "rescued": 3, "harmed": 0, "net": -3, **{f"{m}{s}": v for m, v in (
+                                ("rescued", 3), ("harmed", 0), ("net", -3)) for s in ("_lo", "_hi")}}])
+    bad = check_tables(spec, rescue)
+    assert any("7 collisions in 5 runs" in b for b in bad) and any("exceed" in b for b in bad)
+
+
+def test_training_specs():
+    specs = training_specs(StudySettings(seeds=(3, 1)))
+    assert [(s.name, s.seed) for s in specs] == [("s3", 3), ("s1", 1), ("d500", 3)]
+    assert specs[-1].overrides == ("td3.policy_delay=500",)
+    assert StudySettings(quick=True).scope()["scenarios"] == ["HHHA", "AHHH", "AAAA"]
+
+
+@pytest.fixture(scope="module")
+def quick_study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("study") / "q"
+    code = main(["study", "--quick", "--seeds", "0", "--out", str(out), "--workers", "2", "--no-progress"])
+    assert code == 0
+    return out
+
+
+@pytest.mark.slow
+def test_quick_study_tables_are_consistent(quick_study):
+    out = quick_study
+    spec = pd.read_csv(out / "spectrum.csv", keep_default_na=False, na_values=[""])
+    rescue = pd.read_csv(out / "rescue.csv", keep_default_na=False, na_values=[""])
+    names = [f"{t}_{k}" for t in ("s0", "d500") for k in ("best", "mid", "last")]
+    assert list(dict.fromkeys(spec["policy"])) == [*names, "cacc", "cacc_literal"]
+    assert all((out / "policies" / f"{n}.pt").is_file() for n in names)
+    assert set(spec["runs"]) == {9}  # 3 events x 3 scenarios for every controller
+    spec["same_as"] = spec["same_as"].fillna("")
+    rescue["same_as"] = rescue["same_as"].fillna("")
+    assert check_tables(spec, rescue) == []
+    for _, r in spec.iterrows():
+        assert 0 <= r["collisions"] <= r["runs"]
+        assert r["collisions_lo"] <= r["collisions"] <= r["collisions_hi"]
+    for _, r in rescue.iterrows():
+        assert r["rescued"] <= r["td3_collisions"] and r["harmed"] <= r["hybrid_collisions"]
+        assert r["td3_collisions"] - r["rescued"] + r["harmed"] == r["hybrid_collisions"]
+        assert r["rescued_lo"] <= r["rescued"] <= r["rescued_hi"] and r["harmed_lo"] <= r["harmed"] <= r["harmed_hi"]
+    # against the sweeps' own runs.csv: the counts and the pairing
+    for name in names:
+        row = spec[spec["policy"] == name].iloc[0]
+        runs = pd.read_csv(out / "eval" / (row["same_as"] or name) / "runs.csv")
+        by = runs.pivot_table(index=["event_id", "scenario"], columns="controller", values="collision",
+                              aggfunc="first").astype(bool)
+        for c in ("td3", "hcfs", "akhcfs"):
+            got = spec[(spec["policy"] == name) & (spec["controller"] == c)]["collisions"].item()
+            assert got == int(by[c].sum())
+        for h in ("hcfs", "akhcfs"):
+            r = rescue[(rescue["policy"] == name) & (rescue["hybrid"] == h)].iloc[0]
+            assert r["rescued"] == int((by["td3"] & ~by[h]).sum()) and r["harmed"] == int((~by["td3"] & by[h]).sum())
+    cacc = spec[spec["controller"] == "cacc"]
+    assert list(cacc["policy"]) == ["cacc", "cacc_literal"]
+    lit = json.loads((out / "eval" / "cacc_literal" / "sweep.json").read_text())
+    assert lit["configs"]["cacc"]["cacc"]["standstill_gap"] == 0.0
+    md = (out / "study.md").read_text()
+    assert "Selection rules" in md and "s0_best" in md and (out / "hybrid_vs_td3.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_quick_study_policy_selection_and_provenance(quick_study):
+    out = quick_study
+    spec = pd.read_csv(out / "spectrum.csv")
+    for t in ("s0", "d500"):
+        log = pd.read_csv(out / "train" / t / "train_log.csv")
+        best = log.sort_values(["eval_collisions", "eval_mean_return"], ascending=[True, False], kind="stable").iloc[0]
+        rows = spec[(spec["training"] == t) & (spec["controller"] == "td3")].set_index("kind")
+        assert rows.loc["best", "env_steps"] == best["env_steps"]
+        assert rows.loc["best", "heldback_collisions"] == log["eval_collisions"].min()
+        steps = sorted(snapshots(out / "train" / t))
+        assert rows.loc["last", "env_steps"] == steps[-1]
+        assert rows.loc["mid", "env_steps"] == min(steps, key=lambda s: (abs(s - 1500), s))
+    rec = json.loads((out / "study.json").read_text())
+    assert rec["status"] == "complete" and rec["code_version"] and rec["data_version"]
+    assert rec["settings"]["seeds"] == [0] and rec["scope"]["quick"] is True
+    assert set(rec["walls"]) == {"train", "policies", "evaluate", "analyse", "total"}
+    assert [t["policy_delay"] for t in rec["trainings"]] == [2, 500]
+    td3 = json.loads((out / "eval" / "s0_best" / "sweep.json").read_text())
+    assert td3["configs"]["akhcfs"]["policy"]["path"] == str((out / "policies" / "s0_best.pt").resolve())
+    assert td3["n_events"] == 3 and len(td3["scenarios"]) == 3
+
+
+@pytest.mark.slow
+def test_quick_study_resumes_and_refuses_another_scope(quick_study, capsys):
+    out = quick_study
+    before = (out / "spectrum.csv").read_text()
+    assert main(["study", "--quick", "--seeds", "0", "--out", str(out), "--workers", "2", "--no-progress"]) == 0
+    rec = json.loads((out / "study.json").read_text())
+    assert all(t["skipped"] for t in rec["trainings"])
+    assert all(s["n_run_now"] == 0 for s in rec["sweeps"].values())
+    assert (out / "spectrum.csv").read_text() == before and len(rec["history"]) == 2
+    capsys.readouterr()
+    assert main(["study", "--quick", "--steps", "2000", "--seeds", "0", "--out", str(out)]) == 2
+    assert "another scope" in capsys.readouterr().err
