@@ -84,15 +84,6 @@ def make_event(v: np.ndarray, event_id: str = "syn:test", dt: float = 0.1) -> Ev
     return Event(event_id, "synthetic", dt, x, v, np.gradient(v, dt))
 
 
-@pytest.fixture(scope="session", autouse=True)
-def _torch_for_small_networks() -> None:
-    """The suite asks for what ``akhcfs train`` asks for: one torch thread, subnormals flushed (the agent itself
-    changes no process-wide setting; without this the agent tests run several times slower)."""
-    from akhcfs_sumo.agents import configure_torch
-
-    configure_torch(threads=1, flush_denormal=True)
-
-
 @pytest.fixture
 def cfg() -> Config:
     return Config()
