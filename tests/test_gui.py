@@ -1,4 +1,8 @@
-"""`make gui` path: libsumo drives sumo-gui under Xvfb for a few steps and writes a screenshot PNG."""
+"""`make gui` path: libsumo drives sumo-gui under Xvfb for a few steps and writes a screenshot PNG.
+
+The screenshot shows the platoon in its type colours, each vehicle's speed and the simulation time; ``--fcd``
+writes SUMO's FCD output of the GUI run.
+"""
 
 from __future__ import annotations
 
@@ -20,8 +24,9 @@ def test_gui_run_writes_screenshot(tmp_path: Path):
             pytest.fail("CI must provide xvfb-run (apt-get install xvfb, done by .ci/run)")
         pytest.skip("no X display and no xvfb-run on this machine (CI installs xvfb)")
     shot = tmp_path / "shot.png"
+    fcd = tmp_path / "fcd.xml"
     cmd = [sys.executable, "-m", "akhcfs_sumo.cli", "gui", "--scenario", "HAAA", "--steps", "30", "--delay", "0",
-           "--screenshot", str(shot)]
+           "--screenshot", str(shot), "--fcd", str(fcd)]
     if xvfb is not None:
         cmd = [xvfb, "-a", "-s", "-screen 0 1280x800x24", *cmd]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
@@ -34,6 +39,10 @@ def test_gui_run_writes_screenshot(tmp_path: Path):
     proc = subprocess.CompletedProcess(cmd, p.returncode, out, err)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "30 steps" in proc.stdout
+    import xml.etree.ElementTree as ET
+
+    steps = ET.parse(fcd).getroot().findall("timestep")  # complete XML: SUMO was closed before the exit
+    assert len(steps) == 30 and {v.get("id") for v in steps[-1]} == {"head", "f1_H", "f2_A", "f3_A", "f4_A"}
     data = shot.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 1000
     # the view shows the platoon: the AV colour (230,30,30) and the leader colour (0,90,255) are on the picture
@@ -43,3 +52,9 @@ def test_gui_run_writes_screenshot(tmp_path: Path):
     red = ((abs(img[..., 0] - 230) < 25) & (img[..., 1] < 70) & (img[..., 2] < 70)).sum()
     blue = ((img[..., 0] < 40) & (abs(img[..., 1] - 90) < 30) & (img[..., 2] > 200)).sum()
     assert red > 50 and blue > 20, (red, blue)
+    # the overlay (sim.cosim.SumoPlatoon.show_overlay): every vehicle's speed in cyan above it, and the time
+    # "t = 2.9 s" in white at the upper left, above the road (whose white borders run through the middle)
+    cyan = ((img[..., 0] < 60) & (img[..., 1] > 200) & (img[..., 2] > 200)).sum()
+    h, w = img.shape[:2]
+    clock = (img[: h // 3, : w // 4] > 200).all(axis=-1).sum()
+    assert cyan > 100 and clock > 50, (cyan, clock)

@@ -26,6 +26,7 @@ from akhcfs_sumo.plot import (
     TIME_LABEL,
     TRAJECTORY_COLUMNS,
     blend_weights,
+    plot_name,
     plot_run,
     read_trajectory,
     run_for_plot,
@@ -291,3 +292,97 @@ def test_experiment_terminal_summary_ends_with_the_aggregate(tmp_path, capsys):
     rows = [ln for ln in out.splitlines() if ln.startswith("| ")]
     assert [r.split(" | ")[:3] for r in rows[-2:]] == [["| all (cacc)", "all", "A"], ["| all (cacc)", "all", "H"]]
     assert "| all (cacc) | all | A | 2 |" in (tmp_path / "x" / "summary.md").read_text()
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# experiment --plots, plot --fcd
+
+
+def test_experiment_plots_draw_every_run_and_repeat_the_recorded_run(tmp_path, capsys):
+    out = tmp_path / "exp"
+    assert main(["experiment", "--scenario", "HAAA,AHAA", "--events", "2", "--out", str(out), "--no-progress",
+                 "--plots"]) == 0
+    std = capsys.readouterr()
+    res = pd.read_csv(out / "results.csv")
+    runs = res.drop_duplicates(["scenario", "event_id"])
+    expected = {plot_name(r.scenario, r.event_id) for r in runs.itertuples()}
+    assert len(expected) == 4 and {p.name for p in (out / "plots").iterdir()} == expected
+    assert all(":" not in name for name in expected)  # event ids such as emd:101-92:0 become emd_101-92_0
+    for name in expected:
+        width, height = png_size(out / "plots" / name)
+        assert width >= 600 and height >= 600
+    assert f"plots: 4 PNGs in {out / 'plots'}/" in std.out and "differs" not in std.err
+
+    # --plots N: the first N runs of the plan
+    again = tmp_path / "again"
+    assert main(["experiment", "--scenario", "HAAA", "--events", "2", "--out", str(again), "--no-progress",
+                 "--plots", "1"]) == 0
+    assert "plots: 1 PNGs (the first 1 of 2 runs)" in capsys.readouterr().out
+    assert len(list((again / "plots").iterdir())) == 1
+
+
+def test_plot_tasks_repeat_the_recorded_runs_with_their_options(tmp_path):
+    """The runs drawn are the recorded ones (configuration override and seed included): their steps, collision
+    and every follower's minimum gap equal results.csv."""
+    from akhcfs_sumo.cli.common import event_selection
+    from akhcfs_sumo.experiment import ExperimentSpec, plan_experiment, run_experiment
+    from akhcfs_sumo.plot import plot_tasks
+
+    cat = load_data(None)
+    events = tuple(cat.subset("test")[:2])
+    cfg = build_config("cacc", None, ["cacc.kp=0.3"])
+    spec = ExperimentSpec("cacc", ("HAAH",), events, 3, tmp_path / "exp", cat.data_version, "data/catalogue",
+                          "test", selection=event_selection(2, None))
+    plan = plan_experiment(spec, cfg)
+    table = run_experiment(spec, cfg, progress=False, plan=plan)
+    drawn = plot_tasks(plan.tasks, tmp_path / "exp" / "plots", table=table, progress=False)
+    assert [p.matches for p in drawn] == [True, True]
+    for p in drawn:
+        rows = table[table["event_id"] == p.result.event_id].sort_values("follower")
+        gaps = np.nanmin(p.result.trace.gaps, axis=0)
+        np.testing.assert_allclose(gaps, rows["min_gap"].to_numpy(dtype=float), rtol=1e-6, atol=1e-6)
+        assert p.result.seed == 3 and p.path.is_file()
+
+
+def test_experiment_plots_bad_count_and_dry_run(tmp_path, capsys):
+    out = tmp_path / "exp"
+    assert main(["experiment", "--events", "1", "--out", str(out), "--plots", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "--plots 0" in err and len(err.strip().splitlines()) == 1 and not out.exists()
+    assert main(["experiment", "--events", "2", "--out", str(out), "--plots", "--dry-run"]) == 0
+    assert f"plots: 2 PNGs into {out / 'plots'}" in capsys.readouterr().out and not (out / "plots").exists()
+
+
+def test_plot_fcd_writes_sumos_fcd_output(tmp_path, capsys):
+    import xml.etree.ElementTree as ET
+
+    png, csv, fcd = tmp_path / "run.png", tmp_path / "run.csv", tmp_path / "sub" / "fcd.xml"
+    assert main(["plot", "--scenario", "HAAA", "--steps", "20", "--out", str(png), "--csv", str(csv),
+                 "--fcd", str(fcd)]) == 0
+    assert f"FCD {fcd}" in capsys.readouterr().out
+    root = ET.parse(fcd).getroot()  # a complete XML file: SUMO was closed
+    assert root.tag == "fcd-export"
+    steps = root.findall("timestep")
+    assert len(steps) == 20
+    assert [v.get("id") for v in steps[-1]] == ["f1_H", "f2_A", "f3_A", "f4_A", "head"]
+    # SUMO stamps a step with its start time: the timestep at time T holds the state of step k = T / dt + 1
+    df = pd.read_csv(csv)
+    last = df[df["k"] == 20].set_index("vehicle")
+    assert float(steps[-1].get("time")) == pytest.approx(1.9)
+    for v in steps[-1]:
+        assert float(v.get("pos")) == pytest.approx(last.loc[v.get("id"), "x"], abs=0.01)
+        assert float(v.get("speed")) == pytest.approx(last.loc[v.get("id"), "v"], abs=0.01)
+        assert v.get("acceleration") is not None
+
+
+@pytest.mark.parametrize(("args", "words"), [
+    (["--fcd", "{tmp}/fcd.csv"], "SUMO's FCD output is XML"),
+    (["--fcd", "{tmp}/fcd.xml", "--backend", "model"], "--backend model runs no SUMO"),
+    (["--fcd", "{tmp}/fcd.xml", "--from-csv", "{tmp}/x.csv"], "--fcd does not apply"),
+])
+def test_plot_fcd_bad_inputs(tmp_path, capsys, args, words):
+    argv = ["plot", "--out", str(tmp_path / "x.png"), *[a.format(tmp=tmp_path) for a in args]]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert words in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "x.png").exists() and not (tmp_path / "fcd.xml").exists()

@@ -180,3 +180,105 @@ def test_cli_report(sweep, tmp_path, capsys):
     with pytest.raises(UserError) as ei:
         args.func(args)
     assert ei.value.exit_code == 2 and "\n" not in str(ei.value) and "akhcfs evaluate" in str(ei.value)
+
+
+def _synthetic_tables():
+    """A small results table (2 AVs and 1 human per controller) and its runs, with known medians per controller."""
+    from akhcfs_sumo.report.tables import collision_tables, headway_tables, stats_tables
+
+    per = {  # controller -> (mean_ttc, mean_abs_jerk, mean_speed, mean_abs_thw_error) of its two AVs
+        "td3": [(1.0, 0.9, 10.0, 0.30), (1.2, 1.1, 10.2, 0.34)],   # medians 1.1, 1.0, 10.1, 0.32
+        "hcfs": [(2.0, 0.5, 10.4, 0.20), (2.2, 0.7, 10.6, 0.22)],  # 2.1, 0.6, 10.5, 0.21
+        "akhcfs": [(1.9, 0.3, 10.4, 0.10), (2.1, 0.5, 10.6, 0.12)],  # 2.0, 0.4, 10.5, 0.11
+        "cacc": [(1.5, 0.2, 9.0, 0.05), (1.7, 0.4, 9.2, 0.07)],    # 1.6, 0.3, 9.1, 0.06
+    }
+    rows = []
+    for c, avs in per.items():
+        for i, (ttc, jk, v, thw) in enumerate(avs):
+            rows.append({"controller": c, "kind": "A", "follower": i + 1, "mean_ttc": ttc, "mean_abs_jerk": jk,
+                         "mean_speed": v, "mean_abs_thw_error": thw})
+        rows.append({"controller": c, "kind": "H", "follower": 3, "mean_ttc": 0.1, "mean_abs_jerk": 9.0,
+                     "mean_speed": 1.0, "mean_abs_thw_error": 9.0})  # a human: not in the AV medians
+    res = pd.DataFrame(rows)
+    hits = {"td3": 2, "hcfs": 1, "akhcfs": 0, "cacc": 0}
+    runs = pd.DataFrame([{"controller": c, "scenario": "AAAH", "event_id": f"e{j}", "seed": 0,
+                          "collision": j < hits[c], "collision_follower": 2 if j < hits[c] else float("nan")}
+                         for c in per for j in range(3)])
+    ctl = list(per)
+    return ctl, collision_tables(runs, ctl, ["AAAH"]), stats_tables(res, ctl), headway_tables(res, ctl)
+
+
+def test_summary_names_the_best_controller_per_metric():
+    from akhcfs_sumo.report import summary_lines
+
+    ctl, col, stats, hw = _synthetic_tables()
+    lines = summary_lines(ctl, col, stats, hw, n_events=3, n_scenarios=1)
+    text = "\n".join(lines)
+    assert lines[0] == "## Summary" and "over the AVs of 3 recorded events in 1 scenarios" in text
+
+    def bullet(title: str) -> str:
+        return next(x for x in lines if x.startswith(f"- **{title}** ("))
+
+    # collisions: AK-HCFS and CACC tie at 0 (then HCFS 1, TD3 2), 3 runs each
+    assert "AK-HCFS and CACC 0 each; then HCFS 1, TD3 2." in bullet("Collisions")
+    assert "Runs: 3 per controller." in bullet("Collisions")
+    # the AVs' medians (the humans' rows would change every one of them)
+    assert "HCFS 2.1000 s; then AK-HCFS 2.0000, CACC 1.6000, TD3 1.1000." in bullet("Mean TTC within 0-2.7 s")
+    assert "(fewer is safer, Fig. 3): TD3 2 of 2, HCFS 2 of 2, AK-HCFS 2 of 2, CACC 2 of 2." in \
+        bullet("Mean TTC within 0-2.7 s")
+    assert "CACC 0.3000 m/s^3; then AK-HCFS 0.4000, HCFS 0.6000, TD3 1.0000." in bullet("Mean |jerk|")
+    assert "HCFS and AK-HCFS 10.5000 m/s each; then TD3 10.1000, CACC 9.1000." in bullet("Mean speed")
+    assert "CACC 0.0600 s; then AK-HCFS 0.1100, HCFS 0.2100, TD3 0.3200." in bullet("Time-headway error")
+    # against the paper, among TD3, HCFS and AK-HCFS (paper: collisions AK-HCFS 0, TTC HCFS 2.2639, jerk TD3 and
+    # HCFS 0.3947, speed AK-HCFS 10.6676)
+    assert "- **Collisions**: as in the paper, AK-HCFS has the fewest collisions (here TD3 2, HCFS 1, AK-HCFS 0; " \
+           "the paper TD3 58, HCFS 1, AK-HCFS 0)." in lines
+    assert any(x.startswith("- **Mean TTC within 0-2.7 s**: as in the paper, HCFS has the highest median")
+               for x in lines)
+    assert any(x.startswith("- **Mean |jerk|**: the paper differs: here AK-HCFS has the lowest median mean |jerk|, "
+                            "in the paper TD3 and HCFS share it (here TD3 1.0000, HCFS 0.6000, AK-HCFS 0.4000; "
+                            "the paper TD3 0.3947, HCFS 0.3947, AK-HCFS 0.4134)") for x in lines)
+    assert any(x.startswith("- **Mean speed**: the paper differs: here HCFS and AK-HCFS share the highest median "
+                            "mean speed, in the paper AK-HCFS has it") for x in lines)
+    assert "- The paper reports no time-headway error." in lines
+
+
+def test_summary_edge_cases():
+    from akhcfs_sumo.report import ranked, summary_lines
+
+    assert ranked({"a": 1.00004, "b": 1.0, "c": float("nan"), "d": 0.5}, True, 4) == [["d"], ["a", "b"]]
+    assert ranked({"a": 1.0, "b": 2.0}, False, 4) == [["b"], ["a"]]
+    ctl, col, stats, hw = _synthetic_tables()
+    col["total"] = dict.fromkeys(ctl, 0)
+    stats["mean_ttc"]["av"]["td3"] = [float("nan")] * 5
+    lines = summary_lines(ctl, col, stats, hw, n_events=3, n_scenarios=1, max_steps=50)
+    text = "\n".join(lines)
+    assert "no difference, every controller has 0." in text and "cut at 50 steps" in text
+    assert "No value for TD3." in next(x for x in lines if x.startswith("- **Mean TTC"))
+    only = summary_lines(["cacc", "td3"], {"total": {"cacc": 0, "td3": 1}, "runs": {"cacc": 3, "td3": 3}},
+                         {m: {"av": {c: stats[m]["av"][c] for c in ("cacc", "td3")}} for m in stats}, None, 3, 1)
+    assert "- nothing to rank against the paper: only TD3 of them ran here." in only
+    assert not any("headway" in x for x in only)
+    assert summary_lines(ctl, col, stats, hw, n_events=0, n_scenarios=1)[2].startswith("No recorded events ran")
+
+
+def test_report_opens_with_the_summary_and_uses_the_papers_names(sweep):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from akhcfs_sumo.report.figures import CASE2_XLABEL, case2_figure
+
+    rep, md = sweep["rep"], sweep["rep"]["markdown"]
+    assert md.index("## Summary") < md.index("## What ran") < md.index("## Table 3")
+    assert rep["summary"] and all(x in md for x in rep["summary"])
+    col = rep["collisions"]["total"]  # the weakened hcfs collides, td3 not: the summary names td3 fewest
+    assert col["hcfs"] > col["td3"]
+    assert f"TD3 {col['td3']}; then HCFS {col['hcfs']}." in next(x for x in rep["summary"]
+                                                                if x.startswith("- **Collisions** ("))
+    assert "K-HCFS" not in md.replace("AK-HCFS", "")  # the paper's name (its tables' headers misspell it)
+    fig, n = case2_figure(sweep["out"], sweep["ng_runs"], rep["case2"]["event_id"], CONTROLLERS, SCENARIOS)
+    drawn = [ax for ax in fig.axes if ax.axison]
+    assert n == len(SCENARIOS) * len(CONTROLLERS) and len(drawn) == len(SCENARIOS) + 1
+    bottom = [ax for ax in drawn if ax.get_xlabel()]
+    assert [ax.get_xlabel() for ax in bottom] == [CASE2_XLABEL] * 4  # the lowest panel of each of the 4 columns
+    FigureCanvasAgg(fig).draw()  # tick labels get their text when drawn
+    assert all(any(t.get_visible() and t.get_text() for t in ax.get_xticklabels()) for ax in bottom)

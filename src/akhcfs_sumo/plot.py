@@ -11,6 +11,10 @@ The same picture comes from a saved trajectory: :func:`trajectory_frame` turns a
 (:data:`TRAJECTORY_COLUMNS`, one row per step and vehicle), :func:`write_trajectory` / :func:`read_trajectory`
 store it as CSV (or parquet with pyarrow) and :func:`plot_frame` / :func:`plot_csv` draw it. The figures use
 matplotlib's ``Figure`` API with the Agg canvas (no pyplot state, no display needed).
+
+:func:`plot_tasks` draws the runs of an experiment (``akhcfs experiment --plots``) into its ``plots/`` folder,
+one ``<scenario>_<event>.png`` per run (:func:`plot_name`): the records keep metrics only, so each run is run
+again alone, with the recorded run's controller, options, configuration and seeds (runs are deterministic).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from __future__ import annotations
 import importlib.util
 import io
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -25,6 +30,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from tqdm import tqdm
 
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers import make_controller
@@ -34,9 +40,11 @@ from akhcfs_sumo.data.events import Event
 from akhcfs_sumo.errors import DataError, UserError
 from akhcfs_sumo.io import atomic_write_bytes
 from akhcfs_sumo.mdp import jerk
-from akhcfs_sumo.sim.backend import Backend
+from akhcfs_sumo.sim.backend import Backend, make_backend
 from akhcfs_sumo.sim.cosim import vehicle_ids
 from akhcfs_sumo.sim.run import RunResult, run_event
+from akhcfs_sumo.sweep.tasks import Task
+from akhcfs_sumo.sweep.worker import seed_globals, seed_torch, task_rng_seed
 from akhcfs_sumo.vehicles.platoon import PlatoonState
 
 TRAJECTORY_COLUMNS = ("k", "t", "vehicle", "x", "v", "a", "gap", "jerk", "u", "H", "collision", "event_id",
@@ -97,14 +105,25 @@ def check_trajectory_path(path: str | Path, *, reading: bool = False) -> Path:
 
 
 def run_for_plot(event: Event, scenario: str, controller: str, cfg: Config, *, backend: Backend, seed: int = 0,
-                 max_steps: int | None = None) -> RunResult:
+                 max_steps: int | None = None, options: dict[str, Any] | None = None,
+                 rng_seed: int | None = None) -> RunResult:
     """Run one event with the blend weight recorded: AK-HCFS traces its decisions, HCFS's choice is read each step.
 
     HCFS's H per step and AV goes to ``result.extras["blend"]`` as ``(k, ego, H)`` records; AK-HCFS's decisions
-    are in ``result.extras["decisions"]`` (see :func:`blend_weights`).
+    are in ``result.extras["decisions"]`` (see :func:`blend_weights`). ``options``: the controller's keyword
+    options (``--controller-set``); ``rng_seed``: seed the global generators with it around the controller's
+    construction, as a sweep worker does (:func:`~akhcfs_sumo.sweep.worker.task_rng_seed`), so that the run is
+    the recorded one.
     """
     name = controller.strip().lower()
-    ctl = make_controller(name, cfg, **({"trace_decisions": True} if name == "akhcfs" else {}))
+    opts = dict(options or {})
+    if name == "akhcfs":
+        opts["trace_decisions"] = True
+    if rng_seed is not None:
+        seed_globals(rng_seed)
+    ctl = make_controller(name, cfg, **opts)
+    if rng_seed is not None:
+        seed_torch(rng_seed)  # the controller may have loaded torch just now (reading its policy file)
     blend: list[tuple[int, int, float]] = []
 
     def on_step(state: PlatoonState) -> None:
@@ -305,3 +324,65 @@ def plot_csv(trajectory: str | Path, path: str | Path, *, title: str | None = No
     """Draw a trajectory saved by :func:`write_trajectory` (``akhcfs plot --csv``) to a PNG at ``path``."""
     return plot_frame(read_trajectory(trajectory), path, title=title, dpi=dpi)
 
+
+
+def plot_name(scenario: str, event_id: str) -> str:
+    """File name of a run's picture in an experiment's ``plots/``: ``<scenario>_<event>.png``.
+
+    Characters other than letters, digits, ``-`` and ``.`` in the event id become ``_`` (``emd:101-92:0`` ->
+    ``HAAA_emd_101-92_0.png``), so the name is valid on every file system.
+    """
+    safe = "".join(c if c.isalnum() or c in "-." else "_" for c in event_id)
+    return f"{scenario}_{safe}.png"
+
+
+class TaskPlot(NamedTuple):
+    """One picture :func:`plot_tasks` drew: the file, the run, and whether it repeats the recorded run."""
+
+    path: Path
+    result: RunResult
+    matches: bool | None
+    """steps and collision equal the results table's (None: the table has no row of this run)"""
+
+
+def _recorded(table: pd.DataFrame | None, task: Task) -> tuple[int, bool] | None:
+    """(steps, collision) of ``task``'s run in an experiment's results table, or None."""
+    if table is None or not len(table):
+        return None
+    row = table[(table["scenario"] == task.scenario) & (table["event_id"].astype(str) == task.event.event_id)]
+    if not len(row):
+        return None
+    return int(row["steps"].iloc[0]), str(row["run_collision"].iloc[0]).lower() in ("true", "1")
+
+
+def plot_tasks(tasks: Sequence[Task], plots_dir: str | Path, *, table: pd.DataFrame | None = None,
+               progress: bool = True, dpi: int = 90) -> list[TaskPlot]:
+    """Run every task again and draw it to ``plots_dir/<scenario>_<event>.png`` (``akhcfs experiment --plots``).
+
+    The records of an experiment keep metrics, not traces; a run is deterministic (same controller, options,
+    configuration, seed and global-generator seed: :func:`run_for_plot` with the task's
+    :func:`~akhcfs_sumo.sweep.worker.task_rng_seed`), so running it again alone on headless SUMO gives the
+    recorded trace. ``table``: the experiment's results table, to check each run against (steps and collision;
+    :attr:`TaskPlot.matches`). A tqdm bar counts the pictures unless ``progress`` is False.
+    """
+    out = Path(plots_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    drawn: list[TaskPlot] = []
+    backend: Backend | None = None
+    backend_cfg: Config | None = None
+    try:
+        for task in tqdm(tasks, desc="plots", unit="run", disable=not progress):
+            if backend is None or backend_cfg != task.cfg:
+                if backend is not None:
+                    backend.close()
+                backend, backend_cfg = make_backend("sumo", task.cfg), task.cfg
+            res = run_for_plot(task.event, task.scenario, task.controller, task.cfg, backend=backend,
+                               seed=task.seed, max_steps=task.max_steps, options=dict(task.controller_options),
+                               rng_seed=task_rng_seed(task))
+            summary = plot_run(res, out / plot_name(task.scenario, task.event.event_id), dpi=dpi)
+            rec = _recorded(table, task)
+            drawn.append(TaskPlot(summary.path, res, None if rec is None else rec == (res.steps, res.collision)))
+    finally:
+        if backend is not None:
+            backend.close()
+    return drawn

@@ -267,6 +267,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--batch", type=int, default=BATCH_SLOTS, metavar="B",
                    help=f"runs stepped together in one SUMO simulation, 1-64 (default {BATCH_SLOTS}; 1: every run "
                         "alone; results are the same)")
+    e.add_argument("--plots", nargs="?", type=int, const=-1, default=None, metavar="N",
+                   help="also draw every run (--plots N: the first N) as akhcfs plot does, to "
+                        "<out>/plots/<scenario>_<event>.png (each run runs again alone to be drawn)")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_common(e)
     _add_policy(e)
@@ -280,6 +283,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--steps", type=int, default=None, help="stop after N steps")
     g.add_argument("--delay", type=int, default=20, help="sumo-gui delay per step [ms]")
     g.add_argument("--screenshot", default=None, metavar="PNG", help="write a screenshot of the view at the end")
+    g.add_argument("--fcd", default=None, metavar="XML", help="also write SUMO's FCD output (every vehicle's "
+                                                               "position and speed per step) to this file")
     _add_common(g)
     _add_policy(g)
     g.set_defaults(func=Command("gui"))
@@ -298,6 +303,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--out", required=True, metavar="PNG", help="the picture to write (.png)")
     pl.add_argument("--csv", default=None, metavar="FILE",
                     help="also write the per-step trajectory here (.csv, or .parquet with pyarrow)")
+    pl.add_argument("--fcd", default=None, metavar="XML",
+                    help="also write SUMO's FCD output (every vehicle's position, speed and acceleration per step) "
+                         "to this file (SUMO backend)")
     pl.add_argument("--from-csv", default=None, metavar="FILE",
                     help="draw a trajectory written by --csv instead of running")
     pl.add_argument("--title", default=None, help="title of the picture (default: controller, scenario, event)")

@@ -6,7 +6,10 @@ import argparse
 import dataclasses
 import json
 import sys
+from collections.abc import Sequence
 from pathlib import Path
+
+import pandas as pd
 
 from akhcfs_sumo.cli.common import (
     data_label,
@@ -29,17 +32,20 @@ from akhcfs_sumo.experiment import (
 )
 from akhcfs_sumo.io import atomic_write_text
 from akhcfs_sumo.paths import RESULTS_DIR
+from akhcfs_sumo.plot import plot_tasks
 from akhcfs_sumo.scenarios import expand_scenarios
 from akhcfs_sumo.sweep import select_events
 from akhcfs_sumo.sweep.scope import check_folder, count_done, dry_run_lines, scenario_label, scoped_name
 from akhcfs_sumo.sweep.summary import format_table, summary_table
+from akhcfs_sumo.sweep.tasks import Task
 
 
 def run(args: argparse.Namespace) -> int:
     """Run a controller on every event of a split in the given scenarios (``--dry-run``: only say what would run).
 
     The default folder name says the scope (:func:`~akhcfs_sumo.sweep.scope.scoped_name`); a folder holding runs
-    of another scope is refused unless ``--force``.
+    of another scope is refused unless ``--force``. ``--plots [N]`` then draws every run (the first N) to
+    ``<out>/plots/`` (:func:`~akhcfs_sumo.plot.plot_tasks`).
     """
     scenarios = expand_scenarios(args.scenario, n_followers=args.followers)
     controller = args.controller.lower()
@@ -59,6 +65,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--batch must be 1..64, got {args.batch}")
     if args.name is not None:
         plain_name(args.name)
+    if args.plots is not None and args.plots != ALL_PLOTS and args.plots < 1:
+        raise ConfigError(f"--plots {args.plots}: the number of runs to draw must be at least 1 (--plots alone: "
+                          "every run)")
     spec = ExperimentSpec(controller, tuple(scenarios), tuple(events), args.seed or 0, Path("."), cat.data_version,
                           data_label(args.data), split, split_events=split_size(cat, split),
                           selection=event_selection(args.events, args.event_id), has_split=bool(cat.split_of))
@@ -73,6 +82,9 @@ def run(args: argparse.Namespace) -> int:
         what = f"{len(scenarios)} scenario{'s' * (len(scenarios) != 1)} x {len(events)} event{'s' * (len(events) != 1)}"
         print("\n".join(dry_run_lines("experiment", len(plan.tasks), what, count_done(out, plan.tasks),
                                      check_folder(out, scope), scope, args.force, hint)))
+        if args.plots is not None:
+            print(f"plots: {len(_plot_tasks(plan.tasks, args.plots))} PNGs into {out / 'plots'} (each run "
+                  "runs again alone to be drawn)")
         return 0
     df = run_experiment(spec, cfg, controller_options=options, progress=not args.no_progress,
                         batch_slots=args.batch, force=args.force, new_folder=hint, plan=plan)
@@ -83,7 +95,30 @@ def run(args: argparse.Namespace) -> int:
     print(f"\n{controller}: {n_runs} runs{reused} in {', '.join(scenarios)}; "
           f"collisions: {int(df['collision'].sum())}; results in {out}/results.csv\n")
     print(format_table(tab))
+    if args.plots is not None:
+        _write_plots(plan.tasks, args.plots, out, df, progress=not args.no_progress)
     return 0
+
+
+ALL_PLOTS = -1
+"""``args.plots`` of ``--plots`` without a number: draw every run."""
+
+
+def _plot_tasks(tasks: Sequence[Task], n: int) -> list[Task]:
+    """The runs ``--plots n`` draws: all (:data:`ALL_PLOTS`) or the first ``n`` of the plan."""
+    return list(tasks) if n == ALL_PLOTS else list(tasks)[:n]
+
+
+def _write_plots(tasks: Sequence[Task], n: int, out: Path, table: pd.DataFrame, progress: bool) -> None:
+    """``--plots``: draw the runs to ``<out>/plots/<scenario>_<event>.png`` and say where they are."""
+    chosen = _plot_tasks(tasks, n)
+    drawn = plot_tasks(chosen, out / "plots", table=table, progress=progress)
+    of = "" if len(chosen) == len(tasks) else f" (the first {len(chosen)} of {len(tasks)} runs)"
+    print(f"\nplots: {len(drawn)} PNGs{of} in {out / 'plots'}/", flush=True)
+    for p in drawn:
+        if p.matches is False:
+            print(f"akhcfs experiment: warning: {p.path.name}: the run drawn ({p.result.steps} steps, collision "
+                  f"{p.result.collision}) differs from its record in results.csv", file=sys.stderr)
 
 
 def compare(args: argparse.Namespace) -> int:

@@ -21,11 +21,13 @@ from akhcfs_sumo.plot import (
 )
 from akhcfs_sumo.scenarios import parse_scenario
 from akhcfs_sumo.sim.backend import make_backend
+from akhcfs_sumo.sim.cosim import check_fcd_path, fcd_args
 
 DEFAULTS = {"scenario": "HAAA", "controller": "cacc", "backend": "sumo"}
 """What a run uses where its option is not given (these options do not apply to ``--from-csv``)."""
 
-RUN_OPTIONS = ("scenario", "controller", "event", "steps", "backend", "csv", "data", "config", "seed", "policy")
+RUN_OPTIONS = ("scenario", "controller", "event", "steps", "backend", "csv", "fcd", "data", "config", "seed",
+               "policy")
 """Options that choose or export a run; with ``--from-csv`` (nothing runs) they are an error."""
 
 
@@ -40,7 +42,10 @@ def _event(cat: Catalogue, event_id: str | None) -> Event:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Draw one run (or ``--from-csv``, a saved trajectory) to the PNG ``--out``; export it with ``--csv``."""
+    """Draw one run (or ``--from-csv``, a saved trajectory) to the PNG ``--out``; export it with ``--csv``.
+
+    ``--fcd FILE`` also writes SUMO's FCD output of the run (:func:`~akhcfs_sumo.sim.cosim.fcd_args`).
+    """
     out = Path(args.out)
     if out.suffix.lower() != ".png":
         raise UserError(f"--out {args.out}: the plot is a PNG image; name the file with the extension .png")
@@ -66,9 +71,14 @@ def run(args: argparse.Namespace) -> int:
     if args.steps is not None and args.steps <= 0:
         raise UserError(f"--steps {args.steps}: must be a positive number of steps")
     csv = check_trajectory_path(args.csv) if args.csv else None
+    kind = args.backend or DEFAULTS["backend"]
+    fcd = check_fcd_path(args.fcd) if args.fcd else None
+    if fcd is not None and kind != "sumo":
+        raise UserError(f"--fcd is SUMO's output; --backend {kind} runs no SUMO (leave out --backend, or --fcd; "
+                        "--csv writes the per-step trajectory of any backend)")
     cfg = build_config(controller, args.config, args.overrides)
     event = _event(load_data(args.data), args.event)
-    backend = make_backend(args.backend or DEFAULTS["backend"], cfg)
+    backend = make_backend(kind, cfg, **({"extra_args": fcd_args(fcd)} if fcd is not None else {}))
     try:
         res = run_for_plot(event, scenario, controller, cfg, backend=backend, seed=args.seed or 0,
                            max_steps=args.steps)
@@ -84,6 +94,6 @@ def run(args: argparse.Namespace) -> int:
     print(f"plot: {controller} in {scenario}, event {event.event_id} (leader mean {event.mean_speed:.1f} m/s), "
           f"{res.steps} of "
           f"{res.n_steps_event} steps, {col} -> {summary.path}{extra}" + (f"; trajectory {csv}" if csv else "")
-          + (f"; policy {args.policy}" if args.policy else ""),
+          + (f"; FCD {fcd}" if fcd else "") + (f"; policy {args.policy}" if args.policy else ""),
           flush=True)
     return 0

@@ -10,14 +10,17 @@ writes ``report.md`` and ``figures/*.png`` (by default into the same ``experimen
   steps), Figure 13 (the last follower's speed in every scenario for the Case-2 event);
 * beyond the paper: string stability, energy (SUMO's fuel and CO2 per vehicle-km), the stress events
   (collisions on avoidable and on unavoidable events apart);
-* a "differences from the paper" section generated from the numbers, and the provenance.
+* a "differences from the paper" section generated from the numbers, and the provenance;
+* at the top, a generated summary (:mod:`~akhcfs_sumo.report.summary`): the best controller per metric here
+  (collisions, TTC, jerk, speed, time-headway error) with the numbers, and where the paper's best differs.
 
 Only recorded (NGSIM) events enter the paper's tables and figures; stress events are reported apart. Quartiles
 are numpy's default (linear interpolation between order statistics).
 
 Modules: :mod:`~akhcfs_sumo.report.paper` (the paper's numbers, names, colours), :mod:`~akhcfs_sumo.report.tables`
 (the tables), :mod:`~akhcfs_sumo.report.figures` (the figures), :mod:`~akhcfs_sumo.report.differences` (the
-comparison with the paper), :mod:`~akhcfs_sumo.report.render` (the Markdown, one function per section) and
+comparison with the paper), :mod:`~akhcfs_sumo.report.summary` (the opening summary),
+:mod:`~akhcfs_sumo.report.render` (the Markdown, one function per section) and
 :mod:`~akhcfs_sumo.report.build` (:func:`build_report`).
 """
 
@@ -33,9 +36,11 @@ from akhcfs_sumo.report.paper import (
     name_of,
 )
 from akhcfs_sumo.report.render import ReportData, md_table, render
+from akhcfs_sumo.report.summary import CRITERIA, ranked, summary_lines
 from akhcfs_sumo.report.tables import choose_case1, five_numbers
 
 __all__ = [
-    "DISPLAY", "METRICS", "PAPER_COLLISIONS", "PAPER_STATS", "PAPER_STEPS_PER_CONTROLLER", "REASONS", "STAT_NAMES",
-    "ReportData", "build_report", "choose_case1", "differences", "five_numbers", "md_table", "name_of", "render",
+    "CRITERIA", "DISPLAY", "METRICS", "PAPER_COLLISIONS", "PAPER_STATS", "PAPER_STEPS_PER_CONTROLLER", "REASONS",
+    "STAT_NAMES", "ReportData", "build_report", "choose_case1", "differences", "five_numbers", "md_table", "name_of",
+    "ranked", "render", "summary_lines",
 ]

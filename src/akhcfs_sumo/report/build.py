@@ -24,10 +24,12 @@ from akhcfs_sumo.report.figures import (
     figure_string_stability,
 )
 from akhcfs_sumo.report.render import ReportData, render
+from akhcfs_sumo.report.summary import summary_lines
 from akhcfs_sumo.report.tables import (
     choose_case1,
     collision_tables,
     energy_tables,
+    headway_tables,
     jerk_counts,
     split_sets,
     stats_tables,
@@ -116,10 +118,13 @@ def build_report(sweep_dir: str | Path, out_dir: str | Path | None = None) -> di
         stats=stats_tables(res, ctl), jerk=jerk_counts(res, ctl), ttc_hist=drawn["ttc_hist"], case1=case1,
         case1_detail=case1_detail, case2=case2, n_fig13=n13,
         string_stability=string_stability_tables(res, runs, ctl, scs), energy=energy_tables(res, ctl, scs),
-        stress=stress_tables(sets["res_stress"], sets["runs_stress"], ctl), figures=fig, out=out)
+        stress=stress_tables(sets["res_stress"], sets["runs_stress"], ctl), figures=fig, out=out,
+        headway=headway_tables(res, ctl))
     md = render(rd)
     path = out / "report.md"
     atomic_write_text(path, md)
     return {"path": path, "figures": fig, "collisions": rd.collisions, "stats": rd.stats, "jerk": rd.jerk,
             **drawn, "case1": case1, "case1_detail": case1_detail, "case2": case2,
-            "string_stability": rd.string_stability, "energy": rd.energy, "stress": rd.stress, "markdown": md}
+            "string_stability": rd.string_stability, "energy": rd.energy, "stress": rd.stress, "headway": rd.headway,
+            "summary": summary_lines(ctl, rd.collisions, rd.stats, rd.headway, rd.n_events, len(scs),
+                                     man.get("max_steps")), "markdown": md}

@@ -177,9 +177,28 @@ def figure_case1(sweep_dir: Path, case: dict[str, Any], path: Path) -> dict[str,
     return detail
 
 
+CASE2_XLABEL = "time [s]"
+"""Fig. 13's x-axis label (under the bottom panel of every column)."""
+
+
 def figure_case2(sweep_dir: Path, runs: pd.DataFrame, event_id: str, controllers: Sequence[str],
                  scenarios: Sequence[str], path: Path) -> int:
-    """Fig. 13: (a) the leader's speed; (b)-(p) the last follower's speed in every scenario, per controller."""
+    """Fig. 13: (a) the leader's speed; (b)-(p) the last follower's speed in every scenario, per controller.
+
+    Drawn by :func:`case2_figure`; returns the number of curves drawn.
+    """
+    fig, drawn = case2_figure(sweep_dir, runs, event_id, controllers, scenarios)
+    fig.savefig(path, dpi=100)
+    return drawn
+
+
+def case2_figure(sweep_dir: Path, runs: pd.DataFrame, event_id: str, controllers: Sequence[str],
+                 scenarios: Sequence[str]) -> tuple[Figure, int]:
+    """Fig. 13 as a matplotlib ``Figure`` and the number of curves on it (see :func:`figure_case2`).
+
+    Every panel's y axis is the speed [m/s]; the bottom panel of each column carries the time axis
+    (:data:`CASE2_XLABEL`) with its tick labels.
+    """
     g = runs[runs["event_id"] == event_id]
     n = len(scenarios) + 1
     ncol = 4
@@ -220,9 +239,12 @@ def figure_case2(sweep_dir: Path, runs: pd.DataFrame, event_id: str, controllers
         axes.flat[0].legend(handles, labels, fontsize=8, loc="best")
     for ax in axes.flat[:n]:
         ax.set_ylabel("speed [m/s]", fontsize=8)
+    for j in range(min(ncol, n)):  # the lowest drawn panel of each column (the last row may be partly empty)
+        ax = axes[(n - 1 - j) // ncol, j]
+        ax.set_xlabel(CASE2_XLABEL, fontsize=8)
+        ax.xaxis.set_tick_params(labelbottom=True)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    return drawn
+    return fig, drawn
 
 
 def figure_string_stability(res: pd.DataFrame, controllers: Sequence[str], path: Path) -> None:

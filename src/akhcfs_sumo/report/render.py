@@ -1,8 +1,9 @@
 """The report's Markdown: one function per section, each writing its lines from a :class:`ReportData`.
 
-:func:`render` puts the sections together in the paper's order: what ran, Table 3, Tables 4-6, Figures 3-11,
-Case 1 (Fig. 12), Case 2 (Fig. 13), string stability, energy and stress events beyond the paper, the differences
-from the paper and the provenance.
+:func:`render` puts the sections together: the generated summary (:mod:`~akhcfs_sumo.report.summary`: the best
+controller per metric here, and where the paper differs), then in the paper's order what ran, Table 3, Tables 4-6,
+Figures 3-11, Case 1 (Fig. 12), Case 2 (Fig. 13), string stability, time-headway error, energy and stress events
+beyond the paper, the differences from the paper and the provenance.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from typing import Any
 
 from akhcfs_sumo.report.differences import REASONS, differences
 from akhcfs_sumo.report.paper import METRICS, PAPER_COLLISIONS, PAPER_STATS, STAT_NAMES, name_of
+from akhcfs_sumo.report.summary import summary_lines
 from akhcfs_sumo.report.tables import truthy
 
 
@@ -58,6 +60,8 @@ class ReportData:
     """the figures drawn, by name (fig3 ... fig13, string_stability)"""
     out: Path
     """the folder of ``report.md`` (figure links are relative to it)"""
+    headway: dict[str, Any] | None = None
+    """the AVs' time-headway error (:func:`~akhcfs_sumo.report.tables.headway_tables`; None: not computed)"""
 
 
 def _f(v: Any, nd: int = 4) -> str:
@@ -108,7 +112,7 @@ def _paper_beside(metric: str, stats: dict[str, Any], controllers: Sequence[str]
     for c in controllers:
         header.append(f"{name_of(c)} (here)")
         if c in PAPER_STATS[metric]:
-            header.append(f"{'K-HCFS' if c == 'akhcfs' else name_of(c)} (paper)")
+            header.append(f"{name_of(c)} (paper)")
     rows = []
     for i, s in enumerate(STAT_NAMES):
         r: list[Any] = [s]
@@ -136,12 +140,23 @@ def _verdict(stress: dict[str, Any], event_id: str, controllers: Sequence[str]) 
     return ", ".join(f"{name_of(c)}: {'yes' if x else 'no'}" for c, x in v.items() if x is not None)
 
 
+def _title(rd: ReportData) -> list[str]:
+    """The report's title."""
+    return [f"# Evaluation report: {', '.join(name_of(c) for c in rd.controllers)}", ""]
+
+
+def _summary(rd: ReportData) -> list[str]:
+    """The generated summary: the best controller per metric here, and where the paper differs."""
+    return summary_lines(rd.controllers, rd.collisions, rd.stats, rd.headway, rd.n_events, len(rd.scenarios),
+                         rd.manifest.get("max_steps"))
+
+
 def _header(rd: ReportData) -> list[str]:
-    """The title and the paragraph saying what ran."""
-    man, data, ctl, scs, n_events = rd.manifest, rd.tables, rd.controllers, rd.scenarios, rd.n_events
+    """The paragraph saying what ran."""
+    man, data, scs, n_events = rd.manifest, rd.tables, rd.scenarios, rd.n_events
     s = man.get("summary", {})
     L: list[str] = []
-    L += [f"# Evaluation report: {', '.join(name_of(c) for c in ctl)}", "",
+    L += ["## What ran", "",
           f"Sweep status: **{man.get('status', '?')}**; {s.get('n_ok', '?')} of {s.get('n_tasks', '?')} runs "
           f"finished, {s.get('n_failed', 0)} failed"
           + (f" (see `failed.csv`: {', '.join(sorted(set(data['failed']['reason'].astype(str))))[:300]})"
@@ -338,6 +353,19 @@ def _string_stability(rd: ReportData) -> list[str]:
     return L
 
 
+def _headway(rd: ReportData) -> list[str]:
+    """Beyond the paper: the AVs' time-headway error, five numbers per controller."""
+    if rd.headway is None:
+        return []
+    ctl, hw = rd.controllers, rd.headway
+    return ["## Beyond the paper: time-headway error [s]", "",
+            "Per AV: the mean over its run of |gap / v - t_hw| (the CACC's time headway t_hw; steps with v > 1 m/s); "
+            "then minimum, Q1, median, Q3, maximum over the AVs.", "",
+            md_table(["statistic", *[name_of(c) for c in ctl]],
+                     [[STAT_NAMES[i], *[hw["av"][c][i] for c in ctl]] for i in range(5)]
+                     + [["vehicles", *[f"{hw['n_av'][c]} of {hw['n_av_total'][c]}" for c in ctl]]]), ""]
+
+
 def _energy(rd: ReportData) -> list[str]:
     """Beyond the paper: SUMO's fuel and CO2 per vehicle-km."""
     data, ctl, scs, energy = rd.tables, rd.controllers, rd.scenarios, rd.energy
@@ -425,8 +453,8 @@ def _provenance(rd: ReportData) -> list[str]:
     return L
 
 
-SECTIONS = (_header, _table3, _tables_4_6, _figures_3_11, _case1, _case2, _string_stability, _energy, _stress,
-            _differences, _provenance)
+SECTIONS = (_title, _summary, _header, _table3, _tables_4_6, _figures_3_11, _case1, _case2, _string_stability,
+            _headway, _energy, _stress, _differences, _provenance)
 """The report's sections, in order."""
 
 

@@ -63,6 +63,20 @@ def stats_tables(res: pd.DataFrame, controllers: Sequence[str]) -> dict[str, dic
     return out
 
 
+def headway_tables(res: pd.DataFrame, controllers: Sequence[str]) -> dict[str, Any]:
+    """Per controller, five numbers of the AVs' mean |time headway - t_hw| [s] (``mean_abs_thw_error``) and counts.
+
+    Beyond the paper (which reports no headway error); an AV that never drove faster than 1 m/s has none.
+    """
+    out: dict[str, Any] = {"av": {}, "n_av": {}, "n_av_total": {}}
+    for c in controllers:
+        g = res[(res["controller"] == c) & (res["kind"] == "A")]
+        v = g["mean_abs_thw_error"].astype(float) if "mean_abs_thw_error" in g else pd.Series(dtype=float)
+        out["av"][c] = five_numbers(v)
+        out["n_av"][c], out["n_av_total"][c] = int(v.notna().sum()), len(g)
+    return out
+
+
 def jerk_counts(res: pd.DataFrame, controllers: Sequence[str]) -> dict[str, dict[str, int]]:
     """Per controller: AVs whose mean |jerk| exceeds 2 m/s^3, and AVs whose largest |jerk| does (any step)."""
     out = {}

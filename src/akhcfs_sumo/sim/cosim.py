@@ -9,9 +9,14 @@ position advance by ``v * dt``; humans are left to SUMO's IDM.
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import os
 import re
 import shutil
+import signal
+import subprocess
+import sys
 import time
 from collections.abc import Callable
 from functools import lru_cache
@@ -19,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from akhcfs_sumo.config import Config
-from akhcfs_sumo.errors import ConfigError, SumoError
+from akhcfs_sumo.errors import ConfigError, SumoError, UserError
 from akhcfs_sumo.paths import SUMO_NET_DIR
 from akhcfs_sumo.vehicles.idm import idm_params
 from akhcfs_sumo.vehicles.platoon import PlatoonState
@@ -27,6 +32,12 @@ from akhcfs_sumo.vehicles.platoon import PlatoonState
 ROUTE_ID = "platoon_route"
 LANE_ID = "road_0"
 TYPE_OF = {"head": "leader", "H": "human", "A": "av"}
+VIEW = "View #0"
+"""sumo-gui's main view"""
+SPEED_PARAM = "speed"
+"""vehicle parameter holding the speed text that sumo-gui shows above each vehicle (:meth:`SumoPlatoon.show_overlay`)"""
+TIME_POI = "sim_time"
+"""id of the POI whose type text is the simulation time in sumo-gui's view"""
 
 _ls: Any = None
 _started = False
@@ -111,6 +122,31 @@ def sumo_args(gui: bool = False, cfg: Config | None = None, extra: list[str] | N
         args += ["--gui-settings-file", str(f["gui"]), "--start", "true", "--quit-on-end", "true",
                  "--window-size", "1200,500"]
     return args + list(extra or [])
+
+
+FCD_FORMATS = (".xml",)
+"""File types of SUMO's FCD output as ``--fcd`` writes it"""
+
+
+def check_fcd_path(path: str | Path) -> Path:
+    """``path`` if it names an FCD file to write (``.xml``, not a folder); UserError otherwise. Writes nothing."""
+    p = Path(path)
+    if p.suffix.lower() not in FCD_FORMATS:
+        raise UserError(f"--fcd {path}: SUMO's FCD output is XML; name the file with the extension .xml "
+                        "(per-step trajectories as CSV: akhcfs plot --csv FILE)")
+    if p.is_dir():
+        raise UserError(f"--fcd {path}: is a folder; name a file")
+    return p
+
+
+def fcd_args(path: str | Path) -> list[str]:
+    """SUMO options writing its FCD output (every vehicle's position, speed and acceleration per step) to ``path``.
+
+    Pass them as ``extra_args`` of the SUMO backend (``make_backend("sumo", cfg, extra_args=fcd_args(p))``);
+    SUMO completes the file when the simulation is closed. The file's folder is created here.
+    """
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    return ["--fcd-output", str(path), "--fcd-output.acceleration", "true"]
 
 
 def start_simulation(ls: Any, args: list[str], gui: bool, cfg: Config) -> None:
@@ -306,7 +342,29 @@ class SumoPlatoon:
 
     def screenshot(self, path: str | Path) -> None:
         """Ask sumo-gui for a PNG of the main view (written at the end of the next step)."""
-        self.ls.gui.screenshot("View #0", str(path))
+        self.ls.gui.screenshot(VIEW, str(path))
+
+    def show_overlay(self, state: PlatoonState) -> None:
+        """In sumo-gui, label the view with the simulation time and every vehicle with its speed.
+
+        Each vehicle's speed goes into its parameter :data:`SPEED_PARAM` (``12.3 m/s``), which
+        ``sumo_net/gui-settings.xml`` shows above the vehicle (``vehicleText``); the time ``t = 12.3 s`` (the
+        event's time, step k times dt) is the type of an invisible POI :data:`TIME_POI` kept at the upper left of
+        the view (``poiType``). Call it after :meth:`center_view` every step; nothing happens without the GUI.
+        """
+        if not self.gui or not self.ids:
+            return
+        ls = self.ls
+        for vid, v in zip(self.ids, state.v, strict=True):
+            ls.vehicle.setParameter(vid, SPEED_PARAM, f"{v:.1f} m/s")
+        (x0, _), (x1, y1) = ls.gui.getBoundary(VIEW)
+        x, y = x0 + 0.06 * (x1 - x0), y1 - 0.03 * (x1 - x0)
+        text = f"t = {state.k * state.dt:.1f} s"
+        if TIME_POI in ls.poi.getIDList():
+            ls.poi.setType(TIME_POI, text)
+            ls.poi.setPosition(TIME_POI, x, y)
+        else:
+            ls.poi.add(TIME_POI, x, y, (0, 0, 0, 0), poiType=text, layer=100, width=0.1, height=0.1)
 
     def center_view(self, state: PlatoonState, zoom: float = 2500.0) -> None:
         """In sumo-gui, centre the view on the middle of the platoon (call every step to follow it)."""
@@ -314,9 +372,110 @@ class SumoPlatoon:
             gui = self.ls.gui
             mid = 0.5 * (state.x[0] + state.x[-1]) - 0.5 * state.length
             _, y = self.ls.vehicle.getPosition(self.ids[0])
-            gui.setOffset("View #0", mid, y)
-            gui.setZoom("View #0", zoom)
+            gui.setOffset(VIEW, mid, y)
+            gui.setZoom(VIEW, zoom)
+
+    def close_gui(self, timeout_s: float = 20.0, note: str = "") -> None:
+        """Close a sumo-gui simulation (completing its outputs), never waiting for ever: see :func:`gui_nudger`.
+
+        libsumo's close() joins sumo-gui's event thread, which may be asleep waiting for an X event and then
+        never sees the request to stop (SUMO 1.28 under Xvfb, about one close in ten; the close holds the
+        interpreter, so no Python thread or signal handler can help). A helper process wakes that thread with X
+        events while the close runs and, should it still not end within ``timeout_s``, writes ``note`` to stderr
+        and ends this process (SIGKILL, exit status 137).
+        """
+        helper = subprocess.Popen([sys.executable, "-c", "from akhcfs_sumo.sim.cosim import gui_nudger; gui_nudger()",
+                                   str(os.getpid()), repr(float(timeout_s)), note], stdin=subprocess.DEVNULL)
+        try:
+            self.close()
+        finally:
+            helper.kill()
+            helper.wait()
 
     def close(self) -> None:
         """Close SUMO (the next reset starts it again)."""
         close_simulation(self.ls)
+
+
+class _XExpose(ctypes.Structure):
+    """Xlib's XExposeEvent (the fields up to ``count``; sent inside a 192-byte XEvent)."""
+
+    _fields_ = [("type", ctypes.c_int), ("serial", ctypes.c_ulong), ("send_event", ctypes.c_int),
+                ("display", ctypes.c_void_p), ("window", ctypes.c_ulong), ("x", ctypes.c_int), ("y", ctypes.c_int),
+                ("width", ctypes.c_int), ("height", ctypes.c_int), ("count", ctypes.c_int),
+                ("pad", ctypes.c_char * 192)]
+
+
+class _XClassHint(ctypes.Structure):
+    """Xlib's XClassHint (WM_CLASS)."""
+
+    _fields_ = [("res_name", ctypes.c_char_p), ("res_class", ctypes.c_char_p)]
+
+
+GUI_WM_CLASS = b"sumo-gui"
+"""WM_CLASS of sumo-gui's windows (the ones :func:`gui_nudger` sends Expose events to)"""
+
+
+def _sumo_gui_windows(x11: Any, display: int) -> list[int]:
+    """The ids of every window on ``display`` whose WM_CLASS class is :data:`GUI_WM_CLASS`."""
+    out: list[int] = []
+    stack = [x11.XDefaultRootWindow(display)]
+    while stack:
+        win = stack.pop()
+        hint = _XClassHint()
+        if x11.XGetClassHint(display, win, ctypes.byref(hint)) and GUI_WM_CLASS in (hint.res_class, hint.res_name):
+            out.append(win)
+        root, parent = ctypes.c_ulong(), ctypes.c_ulong()
+        children, n = ctypes.POINTER(ctypes.c_ulong)(), ctypes.c_uint()
+        if x11.XQueryTree(display, win, ctypes.byref(root), ctypes.byref(parent), ctypes.byref(children),
+                          ctypes.byref(n)) and children:
+            stack.extend(children[i] for i in range(n.value))
+            x11.XFree(children)
+    return out
+
+
+def _open_x11() -> tuple[Any, int] | None:
+    """libX11 and a connection to ``$DISPLAY`` (None where either is missing)."""
+    name = ctypes.util.find_library("X11") or "libX11.so.6"
+    try:
+        x11 = ctypes.CDLL(name)
+    except OSError:
+        return None
+    x11.XOpenDisplay.restype, x11.XOpenDisplay.argtypes = ctypes.c_void_p, [ctypes.c_char_p]
+    x11.XDefaultRootWindow.restype, x11.XDefaultRootWindow.argtypes = ctypes.c_ulong, [ctypes.c_void_p]
+    x11.XGetClassHint.argtypes = [ctypes.c_void_p, ctypes.c_ulong, ctypes.POINTER(_XClassHint)]
+    x11.XQueryTree.argtypes = [ctypes.c_void_p, ctypes.c_ulong, ctypes.POINTER(ctypes.c_ulong),
+                               ctypes.POINTER(ctypes.c_ulong), ctypes.POINTER(ctypes.POINTER(ctypes.c_ulong)),
+                               ctypes.POINTER(ctypes.c_uint)]
+    x11.XSendEvent.argtypes = [ctypes.c_void_p, ctypes.c_ulong, ctypes.c_int, ctypes.c_long,
+                               ctypes.POINTER(_XExpose)]
+    x11.XFlush.argtypes = [ctypes.c_void_p]
+    x11.XFree.argtypes = [ctypes.c_void_p]
+    display = x11.XOpenDisplay(None)
+    return (x11, display) if display else None
+
+
+def gui_nudger(argv: list[str] | None = None) -> None:
+    """The helper process of :meth:`SumoPlatoon.close_gui`: ``PARENT_PID TIMEOUT_S NOTE`` (default ``sys.argv``).
+
+    After 0.3 s (a close that works is over by then and this process is killed), it sends an Expose event to
+    every sumo-gui window every 0.2 s, which wakes sumo-gui's event thread so that it sees the close; at the
+    timeout it writes NOTE to stderr and kills the parent. Without libX11 or a display it only keeps the time.
+    """
+    args = list(sys.argv[1:] if argv is None else argv)
+    parent, deadline = int(args[0]), time.monotonic() + float(args[1])
+    note = args[2] if len(args) > 2 else ""
+    time.sleep(0.3)
+    x = _open_x11()
+    while time.monotonic() < deadline:
+        if x is not None:
+            x11, display = x
+            for win in _sumo_gui_windows(x11, display):
+                ev = _XExpose(type=12, send_event=1, display=display, window=win, width=1, height=1)  # Expose
+                x11.XSendEvent(display, win, 0, 1 << 15, ctypes.byref(ev))  # ExposureMask
+            x11.XFlush(display)
+        time.sleep(0.2)
+    if note:
+        sys.stderr.write(note + "\n")
+        sys.stderr.flush()
+    os.kill(parent, signal.SIGKILL)
