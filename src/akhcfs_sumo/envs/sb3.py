@@ -37,7 +37,7 @@ class CarFollowingSB3VecEnv(VecEnv):  # type: ignore[misc,unused-ignore]  # VecE
         seeds = getattr(self, "_seeds", None) or [None]
         obs = self.venv.reset(seed=seeds[0])
         self._reset_seeds()
-        self.reset_infos = [{} for _ in range(self.num_envs)]
+        self.reset_infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
