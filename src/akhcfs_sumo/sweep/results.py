@@ -194,6 +194,6 @@ def load_tables(out_dir: str | Path) -> dict[str, Any]:
         raise SweepError(f"{out}: unreadable sweep output ({one_line(exc, 200)})") from None
     for d in (res, runs):
         if "collision_pair" in d.columns:
-            d["collision_pair"] = d["collision_pair"].fillna("")
+            d["collision_pair"] = d["collision_pair"].astype(object).fillna("")  # all-NaN reads as float
     return {"results": res, "runs": runs, "failed": failed, "cases": cases, "timings": timings,
             "manifest": manifest, "dir": out}
