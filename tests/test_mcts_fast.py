@@ -75,9 +75,9 @@ def compare_kernels(decisions: Sequence[Decision], depth: str) -> dict[str, int]
     Returns the number of decisions, of those that ran the search (N > 0), and of identical ones per kernel.
     """
     cfg = Config()
-    kernels = ("reference", "lazy", "fast_tanh")
+    kernels = ("reference", "lazy", "fast_tanh", "decided")
     ctl: dict[str, Any] = {k: make_controller("akhcfs", cfg, mcts_depth=depth, mcts_kernel=k) for k in kernels}
-    counts = {"decisions": 0, "searched": 0, "lazy": 0, "fast_tanh": 0}
+    counts = {"decisions": 0, "searched": 0, "lazy": 0, "fast_tanh": 0, "decided": 0, "decided_stopped": 0}
     for s, ego in decisions:
         ref = ctl["reference"].decide(s, ego)
         ref_visits = ctl["reference"]._ws.root_visits.copy()
@@ -87,8 +87,13 @@ def compare_kernels(decisions: Sequence[Decision], depth: str) -> dict[str, int]
         for k in kernels[1:]:
             out = ctl[k].decide(s, ego)
             same = np.array_equal(out, ref, equal_nan=True)
-            if searched:
-                same = same and np.array_equal(ctl[k]._ws.root_visits, ref_visits)
+            visits = ctl[k]._ws.root_visits
+            if searched and k == "decided":  # stopped early: fewer visits, none above the reference's
+                stopped = visits.sum() < ref_visits.sum()
+                counts["decided_stopped"] += int(stopped)
+                same = same and bool(np.all(visits <= ref_visits)) and (stopped or np.array_equal(visits, ref_visits))
+            elif searched:
+                same = same and np.array_equal(visits, ref_visits)
             counts[k] += int(same)
     return counts
 
@@ -104,6 +109,7 @@ def test_kernels_match_the_reference_on_recorded_states(first_steps, depth):
     assert c["searched"] > 100, c
     assert c["lazy"] == c["decisions"], c
     assert c["fast_tanh"] == c["decisions"], c
+    assert c["decided"] == c["decisions"] and c["decided_stopped"] > c["searched"] // 2, c
 
 
 @pytest.mark.slow
@@ -115,6 +121,7 @@ def test_kernels_match_the_reference_on_thousands_of_decisions(depth):
     assert c["decisions"] > 7000 and c["searched"] > 5000, c
     assert c["lazy"] == c["decisions"], c
     assert c["fast_tanh"] == c["decisions"], c
+    assert c["decided"] == c["decisions"], c
 
 
 def synthetic_states(n: int, seed: int) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Any]]:
@@ -158,13 +165,15 @@ def test_lazy_search_matches_the_reference_under_other_settings(setting):
         p_n = kalman_pn(1 + k % 10, 0.01, 0.01, 1.0, False)
         seed = mix_seed(k, depth)
         sp = SearchParams(np.array(r_actions), iterations, c0, c_decay, p_random, 0.99, jerk_only)
-        visits = [np.zeros(len(r_actions)) for _ in range(3)]
+        visits = [np.zeros(len(r_actions)) for _ in range(4)]
         args = (x[4], v[4], a[4], pred, depth, p_n)
         best = [ref(*args, sp, seed, net, actor_workspace(net), lp, visits[0]),
                 lazy(*args, sp, seed, net, actor_workspace(net), lp, visits[1]),
-                lazy(*args, sp._replace(fast_tanh=True), seed, net, actor_workspace(net), lp, visits[2])]
+                lazy(*args, sp._replace(fast_tanh=True), seed, net, actor_workspace(net), lp, visits[2]),
+                lazy(*args, sp._replace(stop_decided=True), seed, net, actor_workspace(net), lp, visits[3])]
         assert best[1] == best[0], (setting, k)
         np.testing.assert_array_equal(visits[1], visits[0])
+        assert best[3] == best[0] and np.all(visits[3] <= visits[0]), (setting, k)  # the stop keeps the choice
         n_fast_same += int(best[2] == best[0] and np.array_equal(visits[2], visits[0]))
         n += 1
     assert n_fast_same == n, (setting, n_fast_same, n)

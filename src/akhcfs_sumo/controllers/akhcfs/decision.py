@@ -6,7 +6,7 @@
    none, H = 0 and the TD3 action is used (Eq. 17's "else").
 2. The Kalman iteration gives P_N (:mod:`.kalman`).
 3. MCTS chooses the measurement noise R (:mod:`.mcts`), searching to depth N (or M; R21); the kernel is
-   ``akhcfs.mcts_kernel`` (the lazy one by default: the reference's result with less work).
+   ``akhcfs.mcts_kernel`` (``decided`` by default: the reference's choice with less work).
 4. Eqs. (16)-(17): ``H = P_N / (P_N + R)``, ``a = a_TD3 + H (a_CACC - a_TD3)``; with ``akhcfs.r_scale: p_n``
    the chosen action r stands for R = r P_N (H = 1 / (1 + r) at every N).
 """
@@ -62,7 +62,7 @@ def decision_params(p: AKHCFSConfig) -> DecisionParams:
     """The decision record of an AK-HCFS configuration."""
     search = SearchParams(np.asarray(p.r_actions, dtype=np.float64), p.mcts_iterations, p.mcts_c, p.mcts_c_decay,
                           p.mcts_random, p.gamma, p.mcts_reward == "jerk", p.mcts_kernel == "fast_tanh",
-                          p.r_scale == "p_n")
+                          p.r_scale == "p_n", p.mcts_kernel == "decided")
     return DecisionParams(p.gamma, p.q_measure, p.r_measure, p.a1, p.kalman_iterations == "loop_literal",
                           p.mcts_depth == "M", p.mcts_kernel == "reference", search)
 

@@ -60,6 +60,9 @@ class SearchParams(NamedTuple):
     r_times_p_n: bool = False
     """``akhcfs.r_scale: p_n``: an action r stands for the measurement noise R = r P_N (:func:`~.kalman.
     measurement_noise`)"""
+    stop_decided: bool = False
+    """:func:`mcts_search_lazy` only: stop once the remaining iterations can no longer change the most-visited
+    root child (the choice is the same; the root's visit counts are those at the stop)"""
 
 
 @formula
@@ -214,7 +217,7 @@ def mcts_search_lazy(xe: float, ve: float, ae: float, pred: Prediction, max_dept
     disc_pow[0] = 1.0
     for d in range(1, max_depth + 2):
         disc_pow[d] = disc_pow[d - 1] * s.gamma
-    for _ in range(s.iterations):
+    for it in range(s.iterations):
         node = 0
         level = 0
         while first[node] >= 0:  # selection (the decisions of mcts_search)
@@ -288,6 +291,21 @@ def mcts_search_lazy(xe: float, ve: float, ae: float, pred: Prediction, max_dept
             visits[c] += 1.0
             value[c] += disc_pow[d] * r  # gamma^(l_node - 1) r, root at l = 1
             mean[c] = value[c] / visits[c]
+        if s.stop_decided and first[0] >= 0:  # can the remaining iterations still change the choice?
+            f = first[0]
+            lead, n_lead = f, visits[f]
+            for c in range(f + 1, f + K):
+                if visits[c] > n_lead:
+                    lead, n_lead = c, visits[c]
+            left = float(s.iterations - 1 - it)  # each iteration adds one visit to one root child
+            decided = True
+            for c in range(f, f + K):
+                # c overtakes the leader at n_c + left > n_lead, or ties it and wins as the earlier index
+                if c != lead and (visits[c] + left > n_lead or (visits[c] + left == n_lead and c < lead)):
+                    decided = False
+                    break
+            if decided:
+                break
     f = first[0]
     best, best_n = 0, -1.0
     for j in range(K):
