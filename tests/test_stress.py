@@ -14,7 +14,14 @@ from akhcfs_sumo.sim.run import Trace, head_start_position, run_event
 from akhcfs_sumo.stress import (
     BRAKE_DECELS,
     BRAKE_SPEEDS,
+    CUT_INS,
+    CUT_OUTS,
+    STOPS,
     braking_event,
+    cut_in_event,
+    cut_out_event,
+    hard_stop_event,
+    onset_step,
     event_from_speeds,
     first_follower_avoidability,
     follower_avoidability,
@@ -46,16 +53,27 @@ def test_stress_set_ids_lengths_and_replay(cfg):
 
     evs = stress_events()
     ids = [e.event_id for e in evs]
-    assert len(ids) == len(set(ids)) == len(BRAKE_DECELS) * len(BRAKE_SPEEDS) + 4 + 3
+    assert len(ids) == len(set(ids)) == len(BRAKE_DECELS) * len(BRAKE_SPEEDS) + 4 + 3 + len(STOPS) + len(CUT_OUTS) \
+        + len(CUT_INS) == 40
     assert "stress:brake_-9_v30" in ids and "stress:brake_-3_v10" in ids
+    assert "stress:stop_v33_d3.5" in ids and "stress:cutout_v25_g80_u5" in ids and "stress:cutin_v15_h0.3" in ids
     assert all(is_stress(i) and e.source == "stress" for i, e in zip(ids, evs, strict=True))
     road = road_length()
     for e in evs:
         e.validate()
         assert 20.0 <= e.duration <= 75.0
         check_fits(e, 4, cfg, road)  # fits the 3000 m road
-        # the replayed head drives exactly the listed speeds: (x_{k+1} - x_k) / dt = v_{k+1}
-        np.testing.assert_allclose(np.diff(e.x) / e.dt, e.v[1:], atol=1e-9)
+        # the replayed head drives exactly the listed speeds: (x_{k+1} - x_k) / dt = v_{k+1}, but over a cut-out's jump
+        steps = np.diff(e.x) / e.dt - e.v[1:]
+        jump = e.meta.get("head_jump")
+        if jump:
+            assert steps[jump["step"]] * e.dt == pytest.approx(e.meta.get("gap_jump", 0.0), abs=1e-9)
+            steps[jump["step"]] = 0.0
+        np.testing.assert_allclose(steps, 0.0, atol=1e-9)
+        s = onset_step(e)
+        if s:  # steady state up to the onset row, the manoeuvre visible from it
+            assert np.all(e.v[:s] == e.v[0]) and (e.v[s] != e.v[0] or jump)
+            assert s * e.dt == pytest.approx(30.0, abs=0.11)
     b = braking_event(5.0, 20.0)
     assert b.v[0] == 20.0 and b.v[-1] == 0.0 and abs(b.v[1] - 19.5) < 1e-12  # 5 m/s^2 from step 0
     assert b.duration >= 20.0 + 4.0 - 0.1  # 4 s of braking + 20 s standstill
@@ -165,3 +183,129 @@ def test_avoidability_of_a_real_run_matches_the_event_check(cfg):
     assert last_avoidable_step(res.trace, 1, res.collision_step, cfg, event=ev) is None
     assert head_start_position(ev, 4, cfg) == pytest.approx(res.trace.x[0, 0])
     assert math.isfinite(r_tr.min_gap)
+
+
+def test_strict_avoidability_is_the_step_0_check_one_row_later(cfg):
+    """A hard stop from the steady state is a step-0 braking whose follower reacts one row later (strictly, at the
+    first row where the head is slower): from the row before, the two checks are the same geometry."""
+    for v0, d in STOPS:
+        stop, brake = hard_stop_event(v0, d), braking_event(d, v0)
+        s = onset_step(stop)
+        assert stop.v[s] == pytest.approx(v0 - d * stop.dt) and stop.v[s - 1] == v0
+        strict = first_follower_avoidability(stop, 4, cfg)
+        assert strict.start_step == s
+        lenient = first_follower_avoidability(brake, 4, cfg)
+        # the same check started one row earlier (the follower brakes together with the head) is the step-0 one
+        x_head0 = head_start_position(stop, 4, cfg)
+        head = x_head0 + stop.x - stop.x[0]
+        x_f = x_head0 - max(0.6 * v0, 2.0) - cfg.vehicle.length + (s - 1) * stop.dt * v0
+        early = full_brake_margin(head[s - 1:], x_f, v0, 0.0, cfg, start_step=s - 1)
+        assert early.min_gap == pytest.approx(lenient.min_gap, abs=1e-6) and early.avoidable is lenient.avoidable
+        assert strict.min_gap < lenient.min_gap  # strict: one row less to brake
+    # strictly, the stops at 3.5 m/s^2 (> a_bound) are unavoidable, the others avoidable
+    assert [first_follower_avoidability(hard_stop_event(v0, d), 4, cfg).avoidable for v0, d in STOPS] == \
+        [d < 3.5 for v0, d in STOPS]
+
+
+def test_braking_from_step_0_would_call_every_new_manoeuvre_avoidable(cfg):
+    """The lenient check (full braking from row 0, long before the manoeuvre) finds every hard stop, cut-out and
+    cut-in avoidable; the strict one (from the steady state at the onset) finds 5 of the 21 unavoidable."""
+    evs = [e for e in stress_events() if onset_step(e) > 0]
+    assert len(evs) == 21
+    lenient = []
+    for ev in evs:
+        x_head0 = head_start_position(ev, 4, cfg)
+        v0 = float(ev.v[0])
+        lenient.append(full_brake_margin(x_head0 + ev.x - ev.x[0], x_head0 - max(0.6 * v0, 2.0) - cfg.vehicle.length,
+                                         v0, 0.0, cfg).avoidable)
+    strict = {ev.event_id: first_follower_avoidability(ev, 4, cfg).avoidable for ev in evs}
+    assert all(lenient)
+    assert sorted(k for k, v in strict.items() if not v) == [
+        "stress:cutout_v25_g20_u5", "stress:cutout_v25_g50_u5", "stress:stop_v15_d3.5", "stress:stop_v24_d3.5",
+        "stress:stop_v33_d3.5"]
+
+
+def test_cut_out_and_cut_in_checks_by_hand(cfg):
+    # a cut-out's margin grows one for one with the gap jump (same follower, same leader behind the jump)
+    m = {g: first_follower_avoidability(cut_out_event(15.0, g, 5.0), 4, cfg).min_gap for g in (20.0, 50.0, 80.0)}
+    assert m[50.0] - m[20.0] == pytest.approx(30.0, abs=1e-6) and m[80.0] - m[50.0] == pytest.approx(30.0, abs=1e-6)
+    # against a leader at 5 m/s: at the onset row the follower at 15 m/s has the gap g0 + G less the step of the jump
+    # (the new leader drove 5 m/s over it); it brakes to 5 m/s; the margin is that gap minus the distance it gains
+    dt, tau, ab = cfg.sim.dt, cfg.av.lag_tau, cfg.av.a_bound
+    a, v, gained, lowest = 0.0, 15.0, 0.0, math.inf
+    gap = 0.6 * 15.0 + 20.0 - dt * (15.0 - 5.0)
+    while v > 5.0 or gained > 0 and v > 0:
+        a = a + dt / tau * (-ab - a)
+        v = max(0.0, v + dt * a)
+        gained += dt * (v - 5.0)
+        lowest = min(lowest, gap - gained)
+        if v <= 5.0:
+            break
+    assert m[20.0] == pytest.approx(lowest, abs=1e-6)
+    # a cut-in at h s ahead of the reference follower at v0: the first gap is h v0; the entering vehicle drives v0 - 3
+    for v0, h, u in CUT_INS:
+        ev = cut_in_event(v0, h, u)
+        r = first_follower_avoidability(ev, 4, cfg)
+        assert r.start_step == onset_step(ev)
+        a, v, gained, lowest = 0.0, v0, 0.0, math.inf
+        while v > u:
+            a = a + dt / tau * (-ab - a)
+            v = max(0.0, v + dt * a)
+            gained += dt * (v - u)
+            lowest = min(lowest, h * v0 - gained)
+        assert r.min_gap == pytest.approx(lowest, abs=1e-6), (v0, h)
+
+
+@pytest.mark.parametrize("backend", ["model", "sumo"])
+def test_cut_in_and_cut_out_move_the_head_in_the_run(cfg, backend):
+    """The head is placed where the manoeuvre says: a cut-in at h x v_1 ahead of follower 1's actual state, a
+    cut-out G m ahead; it then drives the new leader's speed with zero acceleration; SUMO and the model agree."""
+    from akhcfs_sumo.sim.backend import make_backend
+
+    cin, cout = cut_in_event(25.0, 0.3, 22.0), cut_out_event(15.0, 50.0, 5.0)
+    for ev in (cin, cout):
+        res = run_event(ev, "AHAA", make_controller("td3", cfg), cfg, backend=make_backend(backend, cfg))
+        tr, s = res.trace, onset_step(ev)
+        assert not res.collision and res.steps == len(ev.x) - 1
+        if ev is cin:
+            assert tr.x[s, 0] - tr.x[s, 1] == pytest.approx(cfg.vehicle.length + 0.3 * tr.v[s, 1], abs=1e-9)
+        else:
+            assert tr.x[s, 0] - tr.x[s - 1, 0] == pytest.approx(50.0 + cfg.sim.dt * 5.0, abs=1e-9)
+        assert tr.v[s, 0] == pytest.approx(ev.v[s]) and tr.a[s, 0] == 0.0 and tr.v[s - 1, 0] == ev.v[0]
+        np.testing.assert_allclose(np.diff(tr.x[s:, 0]), cfg.sim.dt * ev.v[s + 1:], atol=1e-9)
+    model = run_event(cin, "AHAA", make_controller("cacc", cfg), cfg, backend=make_backend("model", cfg))
+    other = run_event(cin, "AHAA", make_controller("cacc", cfg), cfg, backend=make_backend(backend, cfg))
+    np.testing.assert_allclose(other.trace.x, model.trace.x, atol=1e-9)
+
+
+def test_head_jump_events_run_alone_in_sweeps(cfg):
+    from akhcfs_sumo.sweep.tasks import Task
+    from akhcfs_sumo.sweep.worker import batchable
+
+    evs = {e.event_id: e for e in stress_events()}
+    jump = Task("k1", "run", "cacc", (), cfg, "h", "AAAA", evs["stress:cutin_v15_h0.3"], 0, stress=True)
+    plain = Task("k2", "run", "cacc", (), cfg, "h", "AAAA", evs["stress:stop_v15_d2"], 0, stress=True)
+    assert not batchable(jump) and batchable(plain)
+
+
+def test_hybrid_worse_runs_lists_only_avoidable_collisions_a_base_avoided():
+    import pandas as pd
+
+    from akhcfs_sumo.report.tables import hybrid_worse_runs
+
+    rows = []
+    for c, sc, ev, col in [("akhcfs", "HHHA", "stress:e1", True), ("td3", "HHHA", "stress:e1", False),
+                           ("cacc", "HHHA", "stress:e1", True),
+                           ("akhcfs", "AAAA", "stress:e1", True), ("td3", "AAAA", "stress:e1", True),
+                           ("cacc", "AAAA", "stress:e1", True),
+                           ("akhcfs", "AAAA", "stress:e2", True), ("td3", "AAAA", "stress:e2", False),
+                           ("cacc", "AAAA", "stress:e2", False)]:
+        rows.append({"controller": c, "scenario": sc, "event_id": ev, "seed": 0, "collision": col,
+                     "collision_step": 300 if col else -1, "collision_follower": 1.0 if col else float("nan"),
+                     "first_follower_avoidable": ev == "stress:e1"})
+    runs = pd.DataFrame(rows)
+    hw = hybrid_worse_runs(runs, ["td3", "hcfs", "akhcfs", "cacc"])
+    assert hw["checked"] and hw["pairs"] == 2 and hw["bases"] == ["td3", "cacc"]
+    assert hw["rows"] == [{"event_id": "stress:e1", "scenario": "HHHA", "seed": 0, "collision_step": 300,
+                           "collision_follower": 1, "no_collision": ["td3"]}]
+    assert not hybrid_worse_runs(runs[runs["controller"] != "akhcfs"], ["td3", "cacc"])["checked"]

@@ -10,6 +10,16 @@ condition (every follower at the head's speed, 0.6 s headway) and last long enou
 * ``stress:drop_V0toV1_dD``: a sudden speed drop from V0 to V1 at D m/s^2 (20 to 10 at 3, 25 to 10 at 6, 30 to
   15 at 9), then constant V1 for 20 s.
 
+Manoeuvres from the platoon's steady state (issue 10 item 4): the head first drives ``WARMUP_S`` at constant
+speed V (the platoon settles), then
+
+* ``stress:stop_vV_dD``: a hard stop from V (15, 24, 33 m/s) at D m/s^2 (2, 2.75, 3.5), then standstill 20 s;
+* ``stress:cutout_vV_gG_uU``: a cut-out: the vehicle ahead of follower 1 leaves the lane and reveals a slower
+  one, G m (20, 50, 80) farther ahead, driving U = 5 m/s (from V = 15 or 25), for ``HOLD_S``: the head jumps G m
+  forward and drives U (:class:`~akhcfs_sumo.sim.run.HeadJump`);
+* ``stress:cutin_vV_hH``: a cut-in: a vehicle enters the lane at H s (0.3, 0.45, 0.6) time headway ahead of
+  follower 1's front bumper, driving V - 3 m/s (V = 15 or 25), for ``HOLD_S``: the head is placed there.
+
 The recorded positions follow SUMO's Euler update ``x_{k+1} = x_k + dt v_{k+1}``, so the replayed head drives
 exactly the speeds listed here.
 
@@ -20,12 +30,16 @@ braking: the command ``-a_bound`` at every step gives, through the (monotone) Eu
 step. If full braking from a state still makes contact with the predecessor's trajectory, *no* admissible command
 sequence avoids it (unavoidable); otherwise the collision was avoidable. Here:
 
-* the first follower (right behind the scripted head) is checked exactly over the whole event, from the initial
-  platoon state, against the head's replay (:func:`first_follower_avoidability`): a property of the event;
-* a later follower is checked against its predecessor's actual trajectory in the run's trace
-  (:func:`follower_avoidability`); where the run ended before the event (a collision ends a run) the predecessor
-  is then assumed to stop as hard as physically possible (``idm.emergency_decel``), so the verdict "avoidable"
-  holds whatever it did next;
+* the first follower (right behind the scripted head) is checked exactly over the whole event against the head's
+  replay (:func:`first_follower_avoidability`): a property of the event. Strictly: the follower is in the
+  steady state the platoon starts from (the head's speed, the paper's 0.6 s initial headway, no acceleration)
+  until the manoeuvre's onset (``meta['onset_step']``, the first row at which the head's changed state is
+  visible: step 0 for the brakings, waves and drops above), and brakes fully only from then on; for a cut-in
+  the new head is placed at its headway ahead of that reference follower;
+* a later follower is checked from its actual state at the onset row against its predecessor's actual
+  trajectory in the run's trace (:func:`follower_avoidability`); where the run ended before the event (a
+  collision ends a run) the predecessor is then assumed to stop as hard as physically possible
+  (``idm.emergency_decel``), so the verdict "avoidable" holds whatever it did next;
 * :func:`last_avoidable_step` finds, for a collision, the last step from whose actual state full braking would
   still have avoided the contact (the paper's Case 1 argument, "on the 478th timestep no collision can be
   avoided by any acceleration").
@@ -43,7 +57,7 @@ import numpy as np
 
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.data.events import Event
-from akhcfs_sumo.sim.run import RunResult, Trace, head_start_position
+from akhcfs_sumo.sim.run import HeadJump, RunResult, Trace, head_start_position
 from akhcfs_sumo.vehicles.lag import lag_params, lag_step
 from akhcfs_sumo.vehicles.platoon import initial_gap
 
@@ -60,6 +74,16 @@ DROPS = ((20.0, 10.0, 3.0), (25.0, 10.0, 6.0), (30.0, 15.0, 9.0))
 """(from [m/s], to [m/s], deceleration [m/s^2]) of the sudden speed drops"""
 SETTLE_S = 20.0
 """time held at the final speed after a braking or a drop [s]"""
+WARMUP_S = 30.0
+"""constant-speed driving before a manoeuvre from the steady state [s]"""
+HOLD_S = 40.0
+"""time the new leader of a cut-out or a cut-in is followed [s]"""
+STOPS = tuple((v, d) for v in (15.0, 24.0, 33.0) for d in (2.0, 2.75, 3.5))
+"""(speed [m/s], deceleration [m/s^2]) of the hard stops from the steady state"""
+CUT_OUTS = tuple((v, g, 5.0) for v in (15.0, 25.0) for g in (20.0, 50.0, 80.0))
+"""(speed V [m/s], gap jump [m], new leader's speed [m/s]) of the cut-outs"""
+CUT_INS = tuple((v, h, v - 3.0) for v in (15.0, 25.0) for h in (0.3, 0.45, 0.6))
+"""(speed V [m/s], time headway [s] ahead of follower 1, the entering vehicle's speed [m/s]) of the cut-ins"""
 
 
 def _num(v: float) -> str:
@@ -106,12 +130,63 @@ def drop_event(v_from: float, v_to: float, decel: float, dt: float = 0.1, settle
                              {"kind": "drop", "v_from": v_from, "v_to": v_to, "decel": decel, "onset_step": 0})
 
 
+def _warmup(v0: float, dt: float) -> np.ndarray:
+    """``WARMUP_S`` of constant speed ``v0``: rows 0 .. n_warm - 1 (the onset row is n_warm)."""
+    return np.full(round(WARMUP_S / dt), v0)
+
+
+def hard_stop_event(v0: float, decel: float, dt: float = 0.1, settle: float = SETTLE_S) -> Event:
+    """``WARMUP_S`` at ``v0``, then a stop at ``decel`` (the onset row is the first slower one), ``settle`` s still."""
+    warm = _warmup(v0, dt)
+    n = math.ceil((v0 / decel + settle) / dt) + 1
+    v = np.concatenate([warm, np.maximum(v0 - decel * np.arange(1, n + 1) * dt, 0.0)])
+    return event_from_speeds(v, f"stress:stop_v{_num(v0)}_d{_num(decel)}", dt,
+                             {"kind": "stop", "v0": v0, "decel": decel, "onset_step": len(warm)})
+
+
+def _jump_event(v0: float, v_new: float, event_id: str, dt: float, meta: dict[str, Any], offset: float,
+                headway: float | None) -> Event:
+    """``WARMUP_S`` at ``v0``, a head jump on the step into the onset row, then ``v_new`` for ``HOLD_S``."""
+    warm = _warmup(v0, dt)
+    v = np.concatenate([warm, np.full(round(HOLD_S / dt) + 1, v_new)])
+    k = len(warm) - 1  # the jump step: row k -> k + 1 (the onset row)
+    meta = {**meta, "onset_step": k + 1, "head_jump": {"step": k, "headway": headway}}
+    ev = event_from_speeds(v, event_id, dt, meta)
+    ev.x[k + 1:] += offset  # the recording jumps as the head does (a cut-in is placed by the run: no jump here)
+    ev.a[k + 1] = 0.0  # the new leader drives at constant speed; the jump is not an acceleration
+    ev.validate()
+    return ev
+
+
+def cut_out_event(v0: float, gap_jump: float, v_new: float, dt: float = 0.1) -> Event:
+    """A cut-out: after ``WARMUP_S`` at ``v0`` the gap jumps by ``gap_jump`` m to a leader driving ``v_new``."""
+    return _jump_event(v0, v_new, f"stress:cutout_v{_num(v0)}_g{_num(gap_jump)}_u{_num(v_new)}", dt,
+                       {"kind": "cutout", "v0": v0, "gap_jump": gap_jump, "v_new": v_new}, gap_jump, None)
+
+
+def cut_in_event(v0: float, headway: float, v_new: float, dt: float = 0.1) -> Event:
+    """A cut-in: after ``WARMUP_S`` at ``v0`` a vehicle driving ``v_new`` enters ``headway`` s ahead of follower 1."""
+    return _jump_event(v0, v_new, f"stress:cutin_v{_num(v0)}_h{_num(headway)}", dt,
+                       {"kind": "cutin", "v0": v0, "headway": headway, "v_new": v_new}, 0.0, headway)
+
+
 def stress_events(dt: float = 0.1) -> list[Event]:
-    """The stress event set: 12 emergency brakings, 4 stop-and-go waves, 3 sudden speed drops (in that order)."""
+    """The stress event set: 12 emergency brakings, 4 stop-and-go waves, 3 sudden speed drops, then 21 more.
+
+    The first 19 start at step 0; then, from the steady state, 9 hard stops, 6 cut-outs and 6 cut-ins.
+    """
     evs = [braking_event(d, v0, dt) for v0 in BRAKE_SPEEDS for d in BRAKE_DECELS]
     evs += [wave_event(a, p, dt) for a, p in WAVES]
     evs += [drop_event(f, t, d, dt) for f, t, d in DROPS]
+    evs += [hard_stop_event(v0, d, dt) for v0, d in STOPS]
+    evs += [cut_out_event(v0, g, u, dt) for v0, g, u in CUT_OUTS]
+    evs += [cut_in_event(v0, h, u, dt) for v0, h, u in CUT_INS]
     return evs
+
+
+def onset_step(event: Event) -> int:
+    """The manoeuvre's onset row (``meta['onset_step']``; 0 for a recorded event)."""
+    return int(event.meta.get("onset_step", 0)) if event.meta else 0
 
 
 def is_stress(event_id: str) -> bool:
@@ -178,16 +253,26 @@ def full_brake_margin(pred_x: np.ndarray, x0: float, v0: float, a0: float, cfg: 
 
 
 def first_follower_avoidability(event: Event, n_followers: int, cfg: Config) -> Avoidability:
-    """Exact check of the first follower over the whole event, from the paper's initial platoon state.
+    """Exact check of the first follower over the whole event, from the paper's initial platoon state (strict).
 
     The head replays the event exactly (row k at ``x_head0 + x_k - x_0``); the first follower starts at the head's
-    speed, at the initial gap, with zero acceleration, and brakes fully from step 0. The answer does not depend on
-    the scenario (the head's start position cancels out).
+    speed, at the initial gap, with zero acceleration, holds that speed up to the onset row s
+    (:func:`onset_step`; the head drives that constant speed until then) and brakes fully from row s. A cut-in's
+    head is placed at its headway ahead of this reference follower at row s. The answer does not depend on the
+    scenario (the head's start position cancels out).
     """
     x_head0 = head_start_position(event, n_followers, cfg)
     head_x = x_head0 + (np.asarray(event.x, dtype=float) - float(event.x[0]))
-    x0 = x_head0 - initial_gap(float(event.v[0]), cfg) - cfg.vehicle.length
-    return full_brake_margin(head_x, x0, float(event.v[0]), 0.0, cfg)
+    v0, s = float(event.v[0]), onset_step(event)
+    x0 = x_head0 - initial_gap(v0, cfg) - cfg.vehicle.length
+    if s == 0:
+        return full_brake_margin(head_x, x0, v0, 0.0, cfg)
+    x_s = x0 + s * event.dt * v0  # cruising at v0 up to the onset row (the head does too)
+    jump = HeadJump.of(event)
+    if jump is not None and jump.headway is not None and jump.step + 1 == s:
+        head_x = head_x.copy()
+        head_x[s:] += jump.target(0.0, x_s, v0, cfg.vehicle.length) - head_x[s]
+    return full_brake_margin(head_x[s:], x_s, v0, 0.0, cfg, start_step=s)
 
 
 def predecessor_track(trace: Trace, follower: int, cfg: Config, end_step: int | None = None,
@@ -203,7 +288,12 @@ def predecessor_track(trace: Trace, follower: int, cfg: Config, end_step: int | 
     last = trace.x.shape[0] - 1
     end = last if end_step is None else min(int(end_step), last)
     if follower == 1 and event is not None:
-        head = float(trace.x[0, 0]) + (np.asarray(event.x, dtype=float) - float(event.x[0]))
+        rec = np.asarray(event.x, dtype=float)
+        jump = HeadJump.of(event)
+        if jump is not None and jump.headway is not None:  # placed by the run: its rows, then the replay's steps
+            known = np.asarray(trace.x[: last + 1, 0], dtype=float)
+            return np.concatenate([known, known[-1] + (rec[last + 1:] - rec[last])]), False
+        head = float(trace.x[0, 0]) + (rec - float(rec[0]))
         return head[: max(end, len(head) - 1) + 1], False
     pred = np.asarray(trace.x[: end + 1, follower - 1], dtype=float)
     event_end = (len(event.x) - 1) if event is not None else math.inf
@@ -259,16 +349,18 @@ def last_avoidable_step(trace: Trace, follower: int, collision_step: int, cfg: C
 
 
 def avoidability_rows(result: RunResult, event: Event, cfg: Config) -> list[dict[str, Any]]:
-    """Per follower of a run: ``avoidable_full_brake`` and ``full_brake_min_gap`` of full braking from step 0.
+    """Per follower of a run: ``avoidable_full_brake`` and ``full_brake_min_gap`` of full braking from the onset.
 
-    Follower 1 is checked exactly against the head's replay over the whole event; later followers against the
+    Follower 1 is checked exactly (strictly: from the steady state, :func:`first_follower_avoidability`) against
+    the head's replay over the whole event; later followers from their actual state at the onset row against the
     predecessor's trajectory in the run's trace, extended by the hardest physical stop if the run ended early.
     """
     tr = result.trace
     n_f = tr.x.shape[1] - 1
+    s = min(onset_step(event), tr.x.shape[0] - 1)
     rows = []
     for i in range(1, n_f + 1):
-        r = first_follower_avoidability(event, n_f, cfg) if i == 1 else follower_avoidability(tr, i, cfg,
+        r = first_follower_avoidability(event, n_f, cfg) if i == 1 else follower_avoidability(tr, i, cfg, s,
                                                                                                event=event)
         rows.append({"follower": i, "avoidable_full_brake": r.avoidable, "full_brake_min_gap": r.min_gap,
                      "full_brake_end_step": r.end_step})
@@ -281,6 +373,7 @@ def stress_table(events: list[Event], cfg: Config, n_followers: int = 4) -> list
     for ev in events:
         r = first_follower_avoidability(ev, n_followers, cfg)
         out.append({"event_id": ev.event_id, "kind": ev.meta.get("kind", ""), "duration_s": round(ev.duration, 1),
+                    "onset_s": round(onset_step(ev) * ev.dt, 1),
                     "v0": float(ev.v[0]), "v_min": float(np.min(ev.v)), "max_decel": float(-np.min(np.diff(ev.v))
                                                                                        / ev.dt),
                     "first_follower_avoidable": r.avoidable, "full_brake_min_gap_m": r.min_gap})

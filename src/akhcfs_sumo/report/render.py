@@ -140,6 +140,21 @@ def _verdict(stress: dict[str, Any], event_id: str, controllers: Sequence[str]) 
     return ", ".join(f"{name_of(c)}: {'yes' if x else 'no'}" for c, x in v.items() if x is not None)
 
 
+def _hybrid_worse(hw: dict[str, Any]) -> list[str]:
+    """The list of avoidable-event runs where the hybrid collides and a base controller alone does not."""
+    if not hw.get("checked"):
+        return []
+    bases = " or ".join(name_of(b) for b in hw["bases"])
+    head = (f"Runs on avoidable events where {name_of(hw['hybrid'])} collides and {bases} alone does not "
+            f"(paired on event, scenario and seed; {hw['pairs']} pairs): **{len(hw['rows'])}**.")
+    if not hw["rows"]:
+        return [head, ""]
+    rows = [[r["event_id"], r["scenario"], r["seed"], r["collision_step"], r["collision_follower"],
+             ", ".join(name_of(b) for b in r["no_collision"])] for r in hw["rows"]]
+    return [head, "", md_table(["event", "scenario", "seed", "collision step", "colliding follower",
+                                "no collision with"], rows), ""]
+
+
 def _title(rd: ReportData) -> list[str]:
     """The report's title."""
     return [f"# Evaluation report: {', '.join(name_of(c) for c in rd.controllers)}", ""]
@@ -392,18 +407,22 @@ def _stress(rd: ReportData) -> list[str]:
     L += ["## Beyond the paper: stress events", ""]
     if stress.get("events"):
         L += ["Synthetic leader manoeuvres (`akhcfs_sumo.stress`): emergency braking to a stop, stop-and-go waves, "
-              "sudden speed drops, each from the paper's initial condition. An event is **avoidable** when an AV "
-              "bounded at a_bound with the lag of Eq. (22), right behind the head, avoids contact by braking fully "
-              "from step 0 (exact; full braking is the best case, so otherwise no admissible command avoids it).",
+              "sudden speed drops, each from the paper's initial condition at step 0; and, after 30 s at constant "
+              "speed, hard stops, cut-outs (the gap jumps by 20-80 m to a slower leader) and cut-ins (a vehicle "
+              "enters at 0.3-0.6 s headway). An event is **avoidable** when an AV bounded at a_bound with the lag "
+              "of Eq. (22), right behind the head, in the steady state the platoon starts from (the head's speed, "
+              "0.6 s headway) until the manoeuvre's onset, avoids contact by braking fully from the onset (exact; "
+              "full braking is the best case, so otherwise no admissible command avoids it).",
               "", md_table(["controller", "runs on avoidable events", "collisions", "runs on unavoidable events",
                             "collisions", "colliding vehicle could have avoided it", "could not"],
                            [[name_of(c), *[stress["per_controller"][c][k] for k in
                                            ("runs_avoidable", "collisions_avoidable", "runs_unavoidable",
                                             "collisions_unavoidable", "colliding_vehicle_could_avoid",
                                             "colliding_vehicle_could_not")]] for c in ctl], 0), "",
-              "'Could have avoided it' is the colliding vehicle's own check: full braking from step 0 against its "
-              "predecessor's actual trajectory (the head's replay for follower 1; for later followers the run's "
-              "trace, then the hardest physical stop after the contact).", "",
+              "'Could have avoided it' is the colliding vehicle's own check: full braking from the onset against its "
+              "predecessor's actual trajectory (follower 1: the check above; later followers: from their actual "
+              "state at the onset, against the run's trace, then the hardest physical stop after the contact).", "",
+              *_hybrid_worse(stress.get("hybrid_worse", {})),
               "Collisions per event (out of the runs of all scenarios):", "",
               md_table(["event", "avoidable", *[name_of(c) for c in ctl]],
                        [[e, _verdict(stress, e, ctl),

@@ -165,7 +165,42 @@ def stress_tables(res_s: pd.DataFrame, runs_s: pd.DataFrame, controllers: Sequen
                                for e in out["events"]}
         out["event_avoidable"][c] = {e: bool(av[g["event_id"] == e].all()) if (g["event_id"] == e).any() else None
                                      for e in out["events"]}
+    out["hybrid_worse"] = hybrid_worse_runs(runs_s, controllers)
     return out
+
+
+def hybrid_worse_runs(runs_s: pd.DataFrame, controllers: Sequence[str], hybrid: str = "akhcfs",
+                      bases: Sequence[str] = ("td3", "cacc")) -> dict[str, Any]:
+    """Runs on avoidable stress events where ``hybrid`` collides and a base controller alone does not.
+
+    Runs are paired on (event, scenario, seed); an event counts as avoidable when it is so in the hybrid's own
+    configuration. Returns ``{"checked": bool, "pairs": n, "rows": [...]}`` (``checked`` False when the hybrid or
+    no base ran), each row the event, scenario, seed, the hybrid's collision step and follower, and which bases
+    did not collide.
+    """
+    present = set(runs_s["controller"]) if len(runs_s) else set()
+    use = [b for b in bases if b in controllers and b in present]
+    if hybrid not in controllers or hybrid not in present or not use:
+        return {"checked": False, "hybrid": hybrid, "bases": use, "pairs": 0, "rows": []}
+    keys = ["event_id", "scenario", "seed"]
+    h = runs_s[runs_s["controller"] == hybrid]
+    h = h[h["first_follower_avoidable"].map(truthy).astype(bool)]
+    merged = h[[*keys, "collision", "collision_step", "collision_follower"]].copy()
+    for b in use:
+        g = runs_s[runs_s["controller"] == b][[*keys, "collision"]].rename(columns={"collision": f"col_{b}"})
+        merged = merged.merge(g, on=keys, how="inner")
+    rows = []
+    for _, r in merged.sort_values(keys).iterrows():
+        if not truthy(r["collision"]):
+            continue
+        safe = [b for b in use if not truthy(r[f"col_{b}"])]
+        if safe:
+            follower = r["collision_follower"]
+            rows.append({"event_id": r["event_id"], "scenario": r["scenario"], "seed": int(r["seed"]),
+                         "collision_step": int(r["collision_step"]),
+                         "collision_follower": int(follower) if pd.notna(follower) else None,
+                         "no_collision": safe})
+    return {"checked": True, "hybrid": hybrid, "bases": use, "pairs": len(merged), "rows": rows}
 
 
 def truthy(v: Any) -> bool:

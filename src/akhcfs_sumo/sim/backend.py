@@ -32,6 +32,9 @@ class Backend(Protocol):
     def step(self, state: PlatoonState, head_v_next: float, v_next: list[float]) -> bool:
         """Apply the head's and AVs' next speeds, move everybody, read back; True on a collision it detected."""
 
+    def place_head(self, state: PlatoonState, x: float) -> None:
+        """Move the head's front bumper to ``x`` at once (a synthetic cut-out or cut-in); ``state.x[0]`` is updated."""
+
     def colliding_followers(self) -> list[int]:
         """Platoon indices of the rear vehicles of the collisions the backend detected in the last step."""
 

@@ -308,6 +308,15 @@ class SumoPlatoon:
                 self.co2_mg[i] += co2(vid) * dt
         return self._ncol() > 0
 
+    def place_head(self, state: PlatoonState, x: float) -> None:
+        """Move the head to ``x`` on the road (``moveTo``: at once, keeping its speed) and read its position back."""
+        head = self.ids[0]
+        try:
+            self.ls.vehicle.moveTo(head, LANE_ID, float(x))
+        except Exception as exc:
+            raise SumoError(f"SUMO refused to move the head to {x:.2f} m at step {state.k}: {exc}") from None
+        state.x[0] = self._pos(head)
+
     def energy(self) -> dict[str, Any] | None:
         """Fuel [mg] and CO2 [mg] per vehicle (head first) accumulated since reset, and SUMO's emission class.
 

@@ -48,6 +48,10 @@ class ModelBackend:
             state.v[0] = float(self.head_v[state.k])
         return False
 
+    def place_head(self, state: PlatoonState, x: float) -> None:
+        """The head's front bumper to ``x`` (the model holds no other state)."""
+        state.x[0] = float(x)
+
     def colliding_followers(self) -> list[int]:
         """The model reports no collisions itself (the run checks gaps)."""
         return []

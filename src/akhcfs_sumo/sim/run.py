@@ -3,8 +3,10 @@
 The loop at step k (synchronous, as in SUMO): every AV's controller sees the state at k and commands an
 acceleration; the command is bounded (Eq. 7) and passed through the lag (Eq. 22) to give the AV's next speed;
 the head's next speed is ``(x_{k+1} - x_k) / dt`` of the recording (exact replay); SUMO (or the model) then
-moves everybody, humans by IDM. A collision (SUMO's report, or a bumper gap <= ``sim.collision_gap``) ends
-the run. The trace holds x, v, a of every vehicle at every step and the AV commands.
+moves everybody, humans by IDM. A synthetic event may make its head jump once (a cut-out or a cut-in,
+:class:`HeadJump`): the head is then placed where the event says after that step. A collision (SUMO's report,
+or a bumper gap <= ``sim.collision_gap``) ends the run. The trace holds x, v, a of every vehicle at every step
+and the AV commands.
 """
 
 from __future__ import annotations
@@ -81,6 +83,46 @@ class RunResult:
     """platoon index (1..n) of the rear vehicle of the collision, None without one"""
 
 
+@dataclass(frozen=True)
+class HeadJump:
+    """A jump of the head during one step of a synthetic event (``event.meta['head_jump']``; :mod:`akhcfs_sumo.stress`).
+
+    Over the step ``step -> step + 1`` the head drives at ``event.v[step + 1]`` and is then placed anew: with
+    ``headway`` None, ``offset`` metres ahead of where that speed took it (a cut-out: the vehicle ahead leaves the
+    lane and a farther, slower one becomes the leader; the recording's positions jump by the same amount); with
+    ``headway`` [s], at that time headway ahead of the first follower's front bumper, ``headway x v_1`` plus a
+    vehicle length (a cut-in: a vehicle enters the lane right ahead of follower 1). Its performed acceleration
+    over the step is ``event.a[step + 1]`` (the new leader's, not the jump's).
+    """
+
+    step: int
+    offset: float
+    headway: float | None
+
+    @staticmethod
+    def of(event: Event) -> HeadJump | None:
+        """The event's jump, or None (every recorded event)."""
+        j = event.meta.get("head_jump") if event.meta else None
+        if not j:
+            return None
+        k = int(j["step"])
+        x = np.asarray(event.x, dtype=float)
+        h = j.get("headway")
+        offset = float(x[k + 1] - x[k] - event.dt * float(event.v[k + 1]))
+        return HeadJump(k, offset, None if h is None else float(h))
+
+    def target(self, x_head: float, x_1: float, v_1: float, length: float) -> float:
+        """Where the head's front bumper goes after the jump step (head at ``x_head``, follower 1 at ``x_1, v_1``)."""
+        if self.headway is None:
+            return x_head + self.offset
+        return x_1 + length + self.headway * v_1
+
+
+def has_head_jump(event: Event) -> bool:
+    """True for a synthetic event whose head jumps (:class:`HeadJump`)."""
+    return HeadJump.of(event) is not None
+
+
 def head_start_position(event: Event, n_followers: int, cfg: Config) -> float:
     """Where the head's front bumper starts [m]: the platoon fits behind it with ``road_margin`` to spare."""
     return cfg.sim.road_margin + platoon_extent(float(event.v[0]), n_followers, cfg)
@@ -119,6 +161,9 @@ class PlatoonRun:
         backend.reset(self.state, scenario)
         rec_x = np.asarray(event.x, dtype=float)
         self.head_v_next = ((rec_x[1:] - rec_x[:-1]) / self.dt).tolist()  # v_k = (x_{k+1} - x_k) / dt
+        self.jump = HeadJump.of(event)
+        if self.jump is not None:  # the step of the jump drives the new leader's speed; the jump is a placement
+            self.head_v_next[self.jump.step] = float(event.v[self.jump.step + 1])
         self.n_steps = len(self.head_v_next)
         self.av_idx = [i for i, f in enumerate(self.state.is_av) if f]
         self.ids = vehicle_ids(scenario)
@@ -151,6 +196,10 @@ class PlatoonRun:
         sumo_col = self.backend.step(state, self.head_v_next[state.k], v_next)
         for i, an in zip(self.av_idx, a_next, strict=True):
             state.a[i] = an
+        jump = self.jump
+        if jump is not None and state.k == jump.step + 1:
+            self.backend.place_head(state, jump.target(state.x[0], state.x[1], state.v[1], state.length))
+            state.a[0] = float(self.event.a[jump.step + 1])
         x, L, gap_min = state.x, state.length, cfg.sim.collision_gap
         for i in range(1, len(x)):
             if bumper_gap(x[i - 1], x[i], L) <= gap_min:

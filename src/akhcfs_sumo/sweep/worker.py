@@ -38,7 +38,7 @@ from akhcfs_sumo.provenance import code_version
 from akhcfs_sumo.sim.backend import Backend, make_backend
 from akhcfs_sumo.sim.batch import DEFAULT_SLOTS, Job, run_batch
 from akhcfs_sumo.sim.cosim import road_length
-from akhcfs_sumo.sim.run import RunResult, run_event
+from akhcfs_sumo.sim.run import RunResult, has_head_jump, run_event
 from akhcfs_sumo.sweep.records import base_record, one_line, run_record, trace_window
 from akhcfs_sumo.sweep.tasks import Task, import_plugins
 
@@ -261,8 +261,8 @@ def _add_info(rec: dict[str, Any], wall_s: float, run_wall: float | None) -> Non
 
 
 def batchable(task: Task) -> bool:
-    """Whether a task can run in a batch (a run; companion windows run alone)."""
-    return task.mode == "run"
+    """Whether a task can run in a batch (a run; companion windows and events whose head jumps run alone)."""
+    return task.mode == "run" and not has_head_jump(task.event)
 
 
 def _run_batch(tasks: list[Task], slots: int, catch: bool) -> Iterator[dict[str, Any]]:
