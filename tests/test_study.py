@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pandas as pd
@@ -17,7 +18,9 @@ import pytest
 
 from akhcfs_sumo.cli import main
 from akhcfs_sumo.study.plan import StudySettings, snapshots, training_specs
+from akhcfs_sumo.study.render import overall_text
 from akhcfs_sumo.study.stats import EventBootstrap, check_tables, controller_row, rescue_row
+from akhcfs_sumo.study.verdict import CLAIMS, OVERALL, check_verdict
 
 
 def _runs(controller: str, collisions: dict[tuple[str, str], bool]) -> pd.DataFrame:
@@ -128,6 +131,19 @@ def test_quick_study_tables_are_consistent(quick_study):
     assert lit["configs"]["cacc"]["cacc"]["standstill_gap"] == 0.0
     md = (out / "study.md").read_text()
     assert "Selection rules" in md and "s0_best" in md and (out / "hybrid_vs_td3.png").stat().st_size > 10_000
+    # the verdict: every claim on every distinct policy, consistent with its rules and rescue.csv, as on the page
+    verdict = pd.read_csv(out / "verdict.csv")
+    assert check_verdict(verdict, rescue) == []
+    distinct = [n for n in names if not spec[spec["policy"] == n]["same_as"].iloc[0]]
+    assert list(dict.fromkeys(verdict["policy"])) == [OVERALL, *distinct]
+    assert list(dict.fromkeys(verdict["claim"])) == [c.key for c in CLAIMS]
+    section = md[md.index("## Verdict: the paper's claims"):md.index("## Collisions")]
+    for c in CLAIMS:
+        g = verdict[verdict["claim"] == c.key]
+        row = next(x for x in section.splitlines() if x.startswith("| " + c.statement.replace("|", "\\|") + " |"))
+        cells = [x.strip() for x in re.split(r"(?<!\\)\|", row)[1:-1]]
+        assert cells[1] == overall_text(g.iloc[0]) and len(cells) == 2 + len(distinct)
+        assert [x.split(":")[0] for x in cells[2:]] == list(g["verdict"].iloc[1:])
 
 
 @pytest.mark.slow

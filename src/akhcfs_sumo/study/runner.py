@@ -4,9 +4,9 @@
 2. **policies** -- best / mid / last of each (:func:`~akhcfs_sumo.study.plan.select_policies`), copied to
    ``<out>/policies/<name>.pt``;
 3. **evaluate** -- one sweep per distinct policy, and the two CACC sweeps (:mod:`.evaluation`);
-4. **analyse** -- ``spectrum.csv``, ``rescue.csv``, ``hybrid_vs_td3.png``, ``study.md`` (:mod:`.stats`,
-   :mod:`.render`) and ``study.json`` (settings, seeds, code and data versions, policies, wall times per phase, and
-   every earlier invocation's).
+4. **analyse** -- ``spectrum.csv``, ``rescue.csv``, ``verdict.csv``, ``hybrid_vs_td3.png``, ``study.md``
+   (:mod:`.stats`, :mod:`.verdict`, :mod:`.render`) and ``study.json`` (settings, seeds, code and data versions,
+   policies, wall times per phase, and every earlier invocation's).
 
 A folder holds one study scope (:meth:`~akhcfs_sumo.study.plan.StudySettings.scope`: quick or not, transitions,
 events, scenarios); more seeds may be added to it later.
@@ -41,6 +41,7 @@ from akhcfs_sumo.study.plan import (
 from akhcfs_sumo.study.render import FIGURE, draw_figure, study_markdown
 from akhcfs_sumo.study.stats import EventBootstrap, check_tables, controller_row, policy_tables
 from akhcfs_sumo.study.training import run_trainings
+from akhcfs_sumo.study.verdict import check_verdict, policy_evidence, verdict_table
 from akhcfs_sumo.sweep import load_tables, select_events
 
 POLICY_COLUMNS = ["policy", "training", "seed", "kind", "policy_delay", "env_steps", "heldback_collisions",
@@ -77,17 +78,25 @@ def collect_policies(out: Path, specs: list[Any], trainings: list[dict[str, Any]
     return policies
 
 
-def analyse(out: Path, policies: list[PolicyChoice], event_ids: list[str]) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Phase 4's tables: ``spectrum`` (per policy and controller, and the CACC sweeps) and ``rescue``."""
+def analyse(out: Path, policies: list[PolicyChoice], event_ids: list[str]
+            ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """Phase 4's tables: ``spectrum`` (per policy and controller, and the CACC sweeps), ``rescue`` and ``verdict``.
+
+    ``verdict`` (:func:`~akhcfs_sumo.study.verdict.verdict_table`) judges the paper's claims on every distinct
+    policy's sweep, with the same bootstrap draws as the other two.
+    """
     boot = EventBootstrap(event_ids)
     spec_rows: list[dict[str, Any]] = []
     rescue_rows: list[dict[str, Any]] = []
+    evidence: list[dict[str, Any]] = []
     for p in policies:
         t = load_tables(out / "eval" / (p.same_as or p.name))
         rows, rescue = policy_tables(boot, t["runs"], t["results"])
         meta = {k: getattr(p, k) if k != "policy" else p.name for k in POLICY_COLUMNS}
         spec_rows += [{**meta, **r} for r in rows]
         rescue_rows += [{**meta, **r} for r in rescue]
+        if not p.same_as:
+            evidence += [{"policy": p.name, **r} for r in policy_evidence(boot, t["runs"], t["results"])]
     for name in CACC_RUNS:
         t = load_tables(out / "eval" / name)
         meta = dict.fromkeys(POLICY_COLUMNS, "")
@@ -95,7 +104,7 @@ def analyse(out: Path, policies: list[PolicyChoice], event_ids: list[str]) -> tu
                      "heldback_collisions": float("nan"), "heldback_runs": float("nan"),
                      "heldback_return": float("nan")})
         spec_rows.append({**meta, **controller_row(boot, t["runs"], t["results"], "cacc")})
-    return pd.DataFrame(spec_rows), pd.DataFrame(rescue_rows)
+    return pd.DataFrame(spec_rows), pd.DataFrame(rescue_rows), verdict_table(pd.DataFrame(evidence))
 
 
 def run_study(settings: StudySettings, out_dir: str | Path, *, workers: int = 2, backend: str = "process",
@@ -157,12 +166,13 @@ def run_study(settings: StudySettings, out_dir: str | Path, *, workers: int = 2,
 
     t = time.perf_counter()
     log("study: phase 4/4 analyse")
-    spectrum, rescue = analyse(out, policies, [e.event_id for e in events])
-    bad = check_tables(spectrum, rescue)
+    spectrum, rescue, verdict = analyse(out, policies, [e.event_id for e in events])
+    bad = check_tables(spectrum, rescue) + check_verdict(verdict, rescue)
     if bad:
         raise RuntimeError("study tables are inconsistent (a bug): " + "; ".join(bad[:5]))
     atomic_write_text(out / "spectrum.csv", spectrum.to_csv(index=False, float_format="%.6g"))
     atomic_write_text(out / "rescue.csv", rescue.to_csv(index=False, float_format="%.6g"))
+    atomic_write_text(out / "verdict.csv", verdict.to_csv(index=False, float_format="%.6g"))
     draw_figure(spectrum, out / FIGURE)
     walls["analyse"] = time.perf_counter() - t
     walls["total"] = time.perf_counter() - t_all
@@ -171,7 +181,7 @@ def run_study(settings: StudySettings, out_dir: str | Path, *, workers: int = 2,
     info.update({"status": "complete", "finished": now_iso()})
     info["history"].append({"started": started, "finished": info["finished"], "code_version": info["code_version"],
                             "walls": info["walls"], "seeds": list(settings.seeds)})
-    atomic_write_text(out / "study.md", study_markdown(spectrum, rescue, info))
+    atomic_write_text(out / "study.md", study_markdown(spectrum, rescue, info, verdict))
     atomic_write_json(out / "study.json", info)
     log(f"study: done in {walls['total']:.0f} s -- {out / 'study.md'}")
     return info

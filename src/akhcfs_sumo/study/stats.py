@@ -9,7 +9,9 @@ AVs of the drawn events' runs (each AV's per-run value as the sweep's ``results.
 
 The paired comparison takes the runs that both TD3 and the hybrid finished, matched on (event, scenario, seed):
 *rescued* = TD3 collides and the hybrid does not, *harmed* = the hybrid collides and TD3 does not, so over the
-pairs ``hybrid collisions - TD3 collisions = harmed - rescued``.
+pairs ``hybrid collisions - TD3 collisions = harmed - rescued``. An AV metric of two controllers is compared per
+AV (:func:`paired_metric_row`: the same event, scenario, seed and follower), the difference of the two means with
+its interval from the same resamples (:meth:`EventBootstrap.mean_difference`).
 """
 
 from __future__ import annotations
@@ -89,6 +91,23 @@ class EventBootstrap:
         lo, hi = np.percentile(boot, [2.5, 97.5]) if boot.size else (math.nan, math.nan)
         return Estimate(float(sums.sum() / total), float(lo), float(hi))
 
+    def mean_difference(self, sums_a: np.ndarray, counts_a: np.ndarray, sums_b: np.ndarray, counts_b: np.ndarray
+                        ) -> Estimate:
+        """Mean a - mean b (each as in :meth:`mean`), paired: both from the same resamples; NaN if either is empty.
+
+        The value is ``sums_a.sum() / counts_a.sum() - sums_b.sum() / counts_b.sum()``; its interval the percentiles
+        of that difference recomputed on each resample of the events (every resample draws a and b together).
+        """
+        if counts_a.sum() <= 0 or counts_b.sum() <= 0:
+            return Estimate(math.nan, math.nan, math.nan)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            w = self.weights
+            boot = (w @ sums_a) / (w @ counts_a) - (w @ sums_b) / (w @ counts_b)
+        boot = boot[np.isfinite(boot)]
+        lo, hi = np.percentile(boot, [2.5, 97.5]) if boot.size else (math.nan, math.nan)
+        value = sums_a.sum() / counts_a.sum() - sums_b.sum() / counts_b.sum()
+        return Estimate(float(value), float(lo), float(hi))
+
 
 def collision_runs(runs: pd.DataFrame, controller: str) -> pd.DataFrame:
     """One row per run of ``controller``: the :data:`RUN_KEYS` and ``collision`` (0/1)."""
@@ -128,6 +147,38 @@ def rescue_row(boot: EventBootstrap, runs: pd.DataFrame, hybrid: str, base: str 
     for k in ("rescued", "harmed", "net"):
         row.update(boot.count(boot.per_event(p, k)).as_dict(k))
     row["rescued_share"] = row["rescued"] / row["td3_collisions"] if row["td3_collisions"] else math.nan
+    return row
+
+
+AV_KEYS = [*RUN_KEYS, "follower"]
+"""what identifies one AV of one run (the pairing of :func:`paired_metric_row`)"""
+
+
+def paired_metric_row(boot: EventBootstrap, results: pd.DataFrame, metric: str, controller: str, base: str
+                      ) -> dict[str, Any]:
+    """An AV metric of ``controller`` against ``base``, paired per AV: both means and their difference.
+
+    The AVs (``kind`` A) of ``results`` that both controllers have, with a finite ``metric``, matched on
+    :data:`AV_KEYS` (the same event, scenario, seed and follower position); the means over them (as in
+    :func:`controller_row`) and the difference ``controller - base`` with its interval from the same resamples
+    (:meth:`EventBootstrap.mean_difference`). Keys: ``pairs`` (AVs), ``base_mean``, ``mean``, ``diff``,
+    ``diff_lo``, ``diff_hi``.
+    """
+    def side(c: str) -> pd.DataFrame:
+        g = results[(results["controller"] == c) & (results["kind"] == "A")]
+        return pd.DataFrame({"event_id": g["event_id"].astype(str), "scenario": g["scenario"].astype(str),
+                             "seed": g["seed"].astype(int), "follower": g["follower"].astype(int),
+                             c: pd.to_numeric(g[metric], errors="coerce")})
+
+    p = side(base).rename(columns={base: "v_base"}).merge(side(controller).rename(columns={controller: "v"}),
+                                                          on=AV_KEYS, how="inner")
+    p = p[np.isfinite(p["v_base"]) & np.isfinite(p["v"])].copy()
+    p["one"] = 1.0
+    counts = boot.per_event(p, "one")
+    sums_base, sums = boot.per_event(p, "v_base"), boot.per_event(p, "v")
+    row: dict[str, Any] = {"pairs": len(p), "base_mean": boot.mean(sums_base, counts).value,
+                           "mean": boot.mean(sums, counts).value}
+    row.update(boot.mean_difference(sums, counts, sums_base, counts).as_dict("diff"))
     return row
 
 
