@@ -110,3 +110,16 @@ def test_akhcfs_keys_are_named(tmp_path: Path):
     p.write_text("akhcfs:\n  kalman_iterations: twice\n")
     with pytest.raises(ConfigError, match=r"'akhcfs\.kalman_iterations'"):
         load_config(p)
+
+
+def test_exponent_numbers_without_a_dot_are_numbers(tmp_path: Path):
+    """PyYAML (YAML 1.1) reads ``1e-05`` as a string; a float key takes it as the number a user means."""
+    c = load_config(None, ["akhcfs.r_actions=[1e-05, 1E-3, 0.1]", "reward.x_max=8e1", "akhcfs.mcts_c=-7e0"])
+    assert c.akhcfs.r_actions == (1e-05, 1e-3, 0.1) and c.reward.x_max == 80.0 and c.akhcfs.mcts_c == -7.0
+    p = tmp_path / "c.yaml"
+    p.write_text("akhcfs:\n  r_actions: [1e-4, 1e-3]\n")
+    assert load_config(p).akhcfs.r_actions == (1e-4, 1e-3)
+    with pytest.raises(ConfigError, match=r"'reward\.x_max'.*expected a number"):
+        load_config(None, ["reward.x_max=1e"])
+    with pytest.raises(ConfigError, match=r"'akhcfs\.r_actions'"):
+        load_config(None, ["akhcfs.r_actions=[0, 1e-3]"])  # the range check still applies

@@ -20,15 +20,15 @@ from akhcfs_sumo.stress import (
     braking_event,
     cut_in_event,
     cut_out_event,
-    hard_stop_event,
-    onset_step,
     event_from_speeds,
     first_follower_avoidability,
     follower_avoidability,
     full_brake,
     full_brake_margin,
+    hard_stop_event,
     is_stress,
     last_avoidable_step,
+    onset_step,
     predecessor_track,
     stress_events,
     stress_table,
@@ -234,13 +234,11 @@ def test_cut_out_and_cut_in_checks_by_hand(cfg):
     dt, tau, ab = cfg.sim.dt, cfg.av.lag_tau, cfg.av.a_bound
     a, v, gained, lowest = 0.0, 15.0, 0.0, math.inf
     gap = 0.6 * 15.0 + 20.0 - dt * (15.0 - 5.0)
-    while v > 5.0 or gained > 0 and v > 0:
+    while v > 5.0:  # the gap shrinks while the follower is faster; the lowest gap is where it is no more
         a = a + dt / tau * (-ab - a)
         v = max(0.0, v + dt * a)
         gained += dt * (v - 5.0)
         lowest = min(lowest, gap - gained)
-        if v <= 5.0:
-            break
     assert m[20.0] == pytest.approx(lowest, abs=1e-6)
     # a cut-in at h s ahead of the reference follower at v0: the first gap is h v0; the entering vehicle drives v0 - 3
     for v0, h, u in CUT_INS:
