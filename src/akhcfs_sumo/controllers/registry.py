@@ -1,4 +1,4 @@
-"""The controller registry: names (``cacc``, ``td3``, ``hcfs``, ``akhcfs``, users' own) -> factories.
+"""The controller registry: names (``cacc``, ``td3``, ``hcfs``, ``akhcfs``, ``akhcfs_sf``, users' own) -> factories.
 
 A factory is called as ``factory(cfg, **options)`` and returns a :class:`~akhcfs_sumo.controllers.base.Controller`.
 Three ways in, looked up in this order:
@@ -32,6 +32,7 @@ from akhcfs_sumo.controllers.akhcfs import AKHCFSController
 from akhcfs_sumo.controllers.base import Controller
 from akhcfs_sumo.controllers.cacc import CACCController
 from akhcfs_sumo.controllers.hcfs import HCFSController
+from akhcfs_sumo.controllers.safety import AKHCFSSafetyFiltered
 from akhcfs_sumo.controllers.td3 import TD3Controller
 from akhcfs_sumo.errors import ConfigError, UserError
 
@@ -46,6 +47,7 @@ _REGISTRY: dict[str, Factory] = {
     "td3": TD3Controller,
     "hcfs": HCFSController,
     "akhcfs": AKHCFSController,
+    "akhcfs_sf": AKHCFSSafetyFiltered,  # beyond the paper: AK-HCFS with a safety filter (controllers/safety.py)
 }
 
 _PLUGINS: dict[str, tuple[Factory, str]] = {}

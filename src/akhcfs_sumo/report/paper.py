@@ -23,10 +23,10 @@ PAPER_STATS: dict[str, dict[str, list[float]]] = {
 STAT_NAMES = ["minimum", "Q1", "median", "Q3", "maximum"]
 """Row names of Tables 4-6."""
 
-DISPLAY = {"td3": "TD3", "hcfs": "HCFS", "akhcfs": "AK-HCFS", "cacc": "CACC"}
+DISPLAY = {"td3": "TD3", "hcfs": "HCFS", "akhcfs": "AK-HCFS", "cacc": "CACC", "akhcfs_sf": "AK-HCFS+SF"}
 """How controllers are named in the report: the paper's names (its text, abstract and figures say AK-HCFS, Adaptive
 Kalman Hybrid Car Following Strategy; the headers of its Tables 3-6 misspell it "K-HCFS"; the report says AK-HCFS
-throughout)."""
+throughout). AK-HCFS+SF is not the paper's: AK-HCFS with this project's safety filter (controllers/safety.py)."""
 
 COLORS = {"leader": "#e6b800", "td3": "tab:blue", "hcfs": "tab:green", "akhcfs": "tab:red", "cacc": "tab:purple"}
 """Fig. 13's colours: leader yellow, TD3 blue, HCFS green, AK-HCFS red (others: matplotlib's cycle)."""
