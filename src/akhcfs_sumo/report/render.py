@@ -422,7 +422,7 @@ def _stress(rd: ReportData) -> list[str]:
               "'Could have avoided it' is the colliding vehicle's own check: full braking from the onset against its "
               "predecessor's actual trajectory (follower 1: the check above; later followers: from their actual "
               "state at the onset, against the run's trace, then the hardest physical stop after the contact).", "",
-              *_hybrid_worse(stress.get("hybrid_worse", {})),
+              *[line for hw in stress.get("hybrid_worse", []) for line in _hybrid_worse(hw)],
               "Collisions per event (out of the runs of all scenarios):", "",
               md_table(["event", "avoidable", *[name_of(c) for c in ctl]],
                        [[e, _verdict(stress, e, ctl),

@@ -165,8 +165,12 @@ def stress_tables(res_s: pd.DataFrame, runs_s: pd.DataFrame, controllers: Sequen
                                for e in out["events"]}
         out["event_avoidable"][c] = {e: bool(av[g["event_id"] == e].all()) if (g["event_id"] == e).any() else None
                                      for e in out["events"]}
-    out["hybrid_worse"] = hybrid_worse_runs(runs_s, controllers)
+    out["hybrid_worse"] = [hybrid_worse_runs(runs_s, controllers, h) for h in HYBRIDS_CHECKED if h in controllers]
     return out
+
+
+HYBRIDS_CHECKED = ("akhcfs", "akhcfs_sf")
+"""the controllers whose collisions on avoidable stress events are checked against TD3's and CACC's alone"""
 
 
 def hybrid_worse_runs(runs_s: pd.DataFrame, controllers: Sequence[str], hybrid: str = "akhcfs",
