@@ -10,6 +10,8 @@ train:
   backend: model           # model (exact platoon model) | sumo
   collision_penalty: none  # none | contact_forever (R25)
   terminal: colliding      # colliding | all: which AVs' transitions a collision ends (R26)
+  agent: td3               # td3 (the package's TD3Agent) | sb3 (Stable-Baselines3's TD3, the optional sb3 extra:
+                           # make .venv/.extras; same td3 hyperparameters, akhcfs_sumo.agents.sb3_td3)
   seed: 0
   td3:                     # akhcfs_sumo.agents.td3.TD3Config; Table 2 where the paper gives a value
     actor_hidden: [32, 16] # Section 4.2

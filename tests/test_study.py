@@ -17,7 +17,7 @@ import pandas as pd
 import pytest
 
 from akhcfs_sumo.cli import main
-from akhcfs_sumo.study.plan import StudySettings, snapshots, training_specs
+from akhcfs_sumo.study.plan import PEER_RULE, StudySettings, at_least_as_good, snapshots, train_config, training_specs
 from akhcfs_sumo.study.render import overall_text
 from akhcfs_sumo.study.stats import EventBootstrap, check_tables, controller_row, rescue_row
 from akhcfs_sumo.study.verdict import CLAIMS, OVERALL, check_verdict
@@ -81,15 +81,26 @@ def test_check_tables_finds_inconsistencies():
 
 def test_training_specs():
     specs = training_specs(StudySettings(seeds=(3, 1)))
-    assert [(s.name, s.seed) for s in specs] == [("s3", 3), ("s1", 1), ("d500", 3)]
-    assert specs[-1].overrides == ("td3.policy_delay=500",)
+    assert [(s.name, s.seed, s.agent) for s in specs] == [("s3", 3, "td3"), ("s1", 1, "td3"), ("d500", 3, "td3"),
+                                                          ("sb3_s3", 3, "sb3"), ("sb3_s1", 1, "sb3")]
+    assert specs[2].overrides == ("td3.policy_delay=500",) and specs[3].overrides == ()
+    assert [s.name for s in training_specs(StudySettings(seeds=(3, 1), peer=False))] == ["s3", "s1", "d500"]
     assert StudySettings(quick=True).scope()["scenarios"] == ["HHHA", "AHHH", "AAAA"]
+    # the peer is not part of the scope: a folder may gain it, as it may gain seeds
+    assert StudySettings(peer=False).scope() == StudySettings(peer_hybrids=True).scope()
+    assert train_config(StudySettings(), specs[3]).agent == "sb3" and train_config(StudySettings(), specs[0]).agent \
+        == "td3"
+    assert at_least_as_good((1, -50.0), (2, -10.0)) and at_least_as_good((1, -10.0), (1, -10.0))
+    assert not at_least_as_good((1, -11.0), (1, -10.0)) and not at_least_as_good((3, 0.0), (2, -99.0))
+    assert at_least_as_good((math.nan, 0.0), (1, 0.0)) is None
 
 
 @pytest.fixture(scope="module")
 def quick_study(tmp_path_factory):
     out = tmp_path_factory.mktemp("study") / "q"
-    code = main(["study", "--quick", "--seeds", "0", "--out", str(out), "--workers", "2", "--no-progress"])
+    # without the peer: test_quick_study_gains_the_peer (the last test of this module) adds it to this folder
+    code = main(["study", "--quick", "--seeds", "0", "--out", str(out), "--workers", "2", "--no-progress",
+                 "--no-peer"])
     assert code == 0
     return out
 
@@ -173,7 +184,8 @@ def test_quick_study_policy_selection_and_provenance(quick_study):
 def test_quick_study_resumes_and_refuses_another_scope(quick_study, capsys):
     out = quick_study
     before = (out / "spectrum.csv").read_text()
-    assert main(["study", "--quick", "--seeds", "0", "--out", str(out), "--workers", "2", "--no-progress"]) == 0
+    assert main(["study", "--quick", "--seeds", "0", "--out", str(out), "--workers", "2", "--no-progress",
+                 "--no-peer"]) == 0
     rec = json.loads((out / "study.json").read_text())
     assert all(t["skipped"] for t in rec["trainings"])
     assert all(s["n_run_now"] == 0 for s in rec["sweeps"].values())
@@ -181,3 +193,82 @@ def test_quick_study_resumes_and_refuses_another_scope(quick_study, capsys):
     capsys.readouterr()
     assert main(["study", "--quick", "--steps", "2000", "--seeds", "0", "--out", str(out)]) == 2
     assert "another scope" in capsys.readouterr().err
+
+
+def _files(root):
+    """path -> (mtime_ns, size) of every file under ``root``."""
+    return {str(p.relative_to(root)): (p.stat().st_mtime_ns, p.stat().st_size) for p in root.rglob("*") if p.is_file()}
+
+
+@pytest.mark.slow
+def test_quick_study_gains_the_peer(quick_study):
+    """A folder made without the peer, rerun without --no-peer: nothing done is redone, the peer is added.
+
+    Runs last in this module: it adds the peer (and then the peer's hybrids) to the module's study folder.
+    """
+    out = quick_study
+    old_runs = {n: _files(out / "eval" / n / "runs") for n in ("s0_best", "d500_best", "cacc", "cacc_literal")
+                if (out / "eval" / n).is_dir()}
+    old_train = {t: ((out / "train" / t / "train.json").read_bytes(), _files(out / "train" / t))
+                 for t in ("s0", "d500")}
+    old_verdict = (out / "verdict.csv").read_text()
+    old_spec = pd.read_csv(out / "spectrum.csv", keep_default_na=False, na_values=[""])
+    old_sweeps = json.loads((out / "study.json").read_text())["sweeps"]
+    assert main(["study", "--quick", "--seeds", "0", "--out", str(out), "--workers", "2", "--no-progress"]) == 0
+    rec = json.loads((out / "study.json").read_text())
+    # (a) the folder is accepted, (b) nothing done is redone: trainings skipped and untouched, sweeps run nothing
+    tr = {t["name"]: t for t in rec["trainings"]}
+    assert list(tr) == ["s0", "d500", "sb3_s0"] and tr["s0"]["skipped"] and tr["d500"]["skipped"]
+    assert not tr["sb3_s0"]["skipped"] and tr["sb3_s0"]["agent"] == "sb3"
+    for t, (text, files) in old_train.items():
+        assert (out / "train" / t / "train.json").read_bytes() == text and _files(out / "train" / t) == files
+    for name in old_sweeps:
+        assert rec["sweeps"][name]["n_run_now"] == 0, name
+    for n, files in old_runs.items():
+        assert _files(out / "eval" / n / "runs") == files, n  # no new (or rewritten) run record
+    # (c) the peer is trained like s0 (same settings and seed, agent sb3), selected, swept with TD3 alone, analysed
+    hp = {t: json.loads((out / "train" / t / "train.json").read_text())["hyperparameters"] for t in ("s0", "sb3_s0")}
+    assert hp["sb3_s0"]["train"].pop("agent") == "sb3" and hp["s0"]["train"].pop("agent", "td3") == "td3"
+    assert hp["sb3_s0"] == hp["s0"]
+    peer_sweeps = [n for n in rec["sweeps"] if n.startswith("sb3_")]
+    assert peer_sweeps and all(rec["sweeps"][n]["n_run_now"] == 9 for n in peer_sweeps)
+    for n in peer_sweeps:
+        assert json.loads((out / "eval" / n / "sweep.json").read_text())["controllers"] == ["td3"]
+    spec = pd.read_csv(out / "spectrum.csv", keep_default_na=False, na_values=[""])
+    peer_rows = spec[spec["agent"] == "sb3"]
+    assert list(dict.fromkeys(peer_rows["policy"])) == ["sb3_s0_best", "sb3_s0_mid", "sb3_s0_last"]
+    assert set(peer_rows["controller"]) == {"td3"}
+    mine = spec[spec["agent"] != "sb3"].reset_index(drop=True)
+    pd.testing.assert_frame_equal(mine, old_spec, check_dtype=False)  # the project's rows as before
+    assert (out / "verdict.csv").read_text() == old_verdict  # the verdict is the project's policies'
+    peer = pd.read_csv(out / "peer.csv", keep_default_na=False, na_values=[""])
+    assert list(peer["kind"]) == ["best", "last"] and list(peer["seed"]) == [0, 0]
+    td3 = spec[spec["controller"] == "td3"].set_index("policy")
+    for _, r in peer.iterrows():
+        for side in ("project", "sb3"):
+            name = r[f"{side}_policy"]
+            assert name == ("" if side == "project" else "sb3_") + f"s0_{r['kind']}"
+            for k in ("heldback_collisions", "heldback_runs", "heldback_return"):
+                assert r[f"{side}_{k}"] == pytest.approx(td3.loc[name, k])
+            assert r[f"{side}_test_collisions"] == td3.loc[name, "collisions"]
+            assert r[f"{side}_test_runs"] == 9
+        want = at_least_as_good((r["project_heldback_collisions"], r["project_heldback_return"]),
+                                (r["sb3_heldback_collisions"], r["sb3_heldback_return"]))
+        assert bool(r["project_at_least_as_good"]) == want
+    md = (out / "study.md").read_text()
+    section = md[md.index("## The project's TD3 against Stable-Baselines3's"):md.index("## Rescued")]
+    assert PEER_RULE in section and "sb3_s0_best" in section
+    for kind in ("best", "last"):
+        n_yes = int(peer[peer["kind"] == kind]["project_at_least_as_good"].astype(bool).sum())
+        assert f"- {kind}: the project's agent is at least as good as Stable-Baselines3's on {n_yes} of 1 seeds" \
+            in section
+    # --peer-hybrids later: the hybrids join the peer's sweeps, whose TD3 runs are kept
+    assert main(["study", "--quick", "--seeds", "0", "--out", str(out), "--workers", "2", "--no-progress",
+                 "--peer-hybrids"]) == 0
+    rec = json.loads((out / "study.json").read_text())
+    assert all(t["skipped"] for t in rec["trainings"])
+    for n in peer_sweeps:
+        assert rec["sweeps"][n]["n_run_now"] == 18 and rec["sweeps"][n]["n_resumed"] == 9
+    rescue = pd.read_csv(out / "rescue.csv", keep_default_na=False, na_values=[""])
+    assert set(rescue[rescue["agent"] == "sb3"]["policy"]) == set(peer_rows["policy"])
+    assert (out / "verdict.csv").read_text() == old_verdict

@@ -13,6 +13,12 @@ held-back collisions, then highest return) to ``best_policy.pt``. Checkpoints (`
 ``trainer_state.json``) hold everything for an exact resume: networks, optimisers, replay buffer, RNG states,
 counters, and the episode in progress; ``--resume`` continues bit for bit.
 
+The learner is ``train.agent``: ``td3`` (the package's :class:`~akhcfs_sumo.agents.td3.TD3Agent`, the default) or
+``sb3`` (Stable-Baselines3's TD3 through :class:`~akhcfs_sumo.agents.sb3_td3.SB3TD3Agent`, the optional ``sb3``
+extra), with the same ``td3`` hyperparameters; everything else (episodes, terminal rule, evaluations, snapshots,
+checkpoints) is the trainer's own. A record without an ``agent`` key (made before the switch) is a ``td3`` training
+(:func:`hparams_hash`).
+
 The trainer changes no process-wide torch setting: ``akhcfs train`` (``cli/train.py``) asks for one thread and
 flushed subnormals with :func:`akhcfs_sumo.agents.td3.configure_torch` before it builds one; so should any other
 caller that wants the speed ``docs/td3.md`` reports.
@@ -21,6 +27,7 @@ caller that wants the speed ``docs/td3.md`` reports.
 from __future__ import annotations
 
 import csv
+import importlib
 import io
 import json
 import math
@@ -28,18 +35,20 @@ import signal
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from matplotlib.figure import Figure
 from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
+from akhcfs_sumo.agents.checkpoint import _one_line
+from akhcfs_sumo.agents.networks import NumpyActor
 from akhcfs_sumo.agents.td3 import TD3Agent
 from akhcfs_sumo.agents.td3_config import TD3Config
 from akhcfs_sumo.config import Config, config_hash
 from akhcfs_sumo.data.events import Catalogue, Event
-from akhcfs_sumo.errors import CheckpointError, ConfigError, Terminated
+from akhcfs_sumo.errors import CheckpointError, ConfigError, Terminated, UserError
 from akhcfs_sumo.io import atomic_write_bytes, atomic_write_text
 from akhcfs_sumo.mdp import normalised_observation, reward_params, step_reward
 from akhcfs_sumo.policy import save_policy
@@ -74,10 +83,106 @@ class TrainConfig:
     """which transitions a collision ends: 'colliding' (only the AV that ran into its predecessor; the others are
     truncated: stored as not terminal, so their value is bootstrapped) or 'all' (every AV of the platoon, as the
     shipped policy was trained; with all rewards negative it raises the value of the AVs not involved); R26"""
+    agent: str = "td3"
+    """the learner: 'td3' (the package's TD3Agent) or 'sb3' (Stable-Baselines3's TD3, the optional sb3 extra, with
+    the same td3 hyperparameters: akhcfs_sumo.agents.sb3_td3)"""
     seed: int = 0
     """seed of the trainer (event/scenario sampling, held-back split) and of the agent"""
     td3: TD3Config = field(default_factory=TD3Config)
     """TD3 hyperparameters"""
+
+
+AGENTS = ("td3", "sb3")
+"""the values of ``train.agent``"""
+SB3_AGENT_MODULE = "akhcfs_sumo.agents.sb3_td3"
+"""the module of the ``sb3`` learner (it imports Stable-Baselines3: loaded only when used, :func:`sb3_agent_class`)"""
+SB3_MISSING = ("Stable-Baselines3 (the optional `sb3` extra) does not import; install it with `make .venv/.extras` "
+               "(or pip install -e '.[sb3]')")
+"""the message where the ``sb3`` learner is asked for and Stable-Baselines3 does not import"""
+
+
+class Agent(Protocol):
+    """What the trainer uses of a learner.
+
+    :class:`~akhcfs_sumo.agents.td3.TD3Agent` and :class:`~akhcfs_sumo.agents.sb3_td3.SB3TD3Agent` have it.
+    """
+
+    @property
+    def env_steps(self) -> int:
+        """Transitions observed so far."""
+
+    @property
+    def critic_updates(self) -> int:
+        """Critic gradient steps so far."""
+
+    @property
+    def actor_updates(self) -> int:
+        """Actor gradient steps so far."""
+
+    def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
+        """Actions in env units for a batch of observations."""
+
+    def observe(self, obs: np.ndarray, act: np.ndarray, reward: float, next_obs: np.ndarray,
+                terminated: bool) -> None:
+        """Store one transition."""
+
+    def maybe_update(self, step: int | None = None) -> int:
+        """Gradient steps as scheduled; how many ran."""
+
+    def losses(self) -> dict[str, float]:
+        """The last losses."""
+
+    def save(self, path: Path) -> Path:
+        """Write a checkpoint."""
+
+    def restore(self, path: Path) -> None:
+        """Load a checkpoint into this learner."""
+
+    def export_actor_numpy(self) -> NumpyActor:
+        """The actor in the package's format."""
+
+
+def make_agent(agent: str, obs_dim: int, act_dim: int, low: float, high: float, cfg: TD3Config) -> Agent:
+    """The learner ``train.agent`` names, with hyperparameters ``cfg``.
+
+    ConfigError for an unknown name; UserError naming the ``sb3`` extra where Stable-Baselines3 is missing.
+    """
+    if agent == "td3":
+        return TD3Agent(obs_dim, act_dim, low, high, cfg)
+    if agent == "sb3":
+        agent_: Agent = sb3_agent_class()(obs_dim, act_dim, low, high, cfg)
+        return agent_
+    raise ConfigError(f"config key 'agent': must be one of {', '.join(repr(a) for a in AGENTS)}, got {agent!r}")
+
+
+def sb3_agent_class(hint: str = "or train with train.agent: td3") -> Any:
+    """:class:`~akhcfs_sumo.agents.sb3_td3.SB3TD3Agent`, its module loaded now (Stable-Baselines3 is optional).
+
+    UserError on one line (the ``sb3`` extra, why the import failed, then ``hint``) where Stable-Baselines3 does not
+    import. Loaded with :func:`importlib.import_module` so that importing this module never needs SB3.
+    """
+    try:
+        importlib.import_module("stable_baselines3")
+    except Exception as exc:  # ImportError, or a broken install failing on import in any other way
+        raise UserError(f"{SB3_MISSING} ({_one_line(exc)})" + (f"; {hint}" if hint else "")) from None
+    return importlib.import_module(SB3_AGENT_MODULE).SB3TD3Agent
+
+
+def hparams_key(hparams: dict[str, Any]) -> dict[str, Any]:
+    """The hyperparameters as compared on resume: without ``train.agent`` where it is ``td3``.
+
+    A training recorded before ``train.agent`` existed has no such key and is a ``td3`` training: both forms are
+    the same hyperparameters.
+    """
+    train = dict(hparams.get("train") or {})
+    if train.get("agent", "td3") == "td3":
+        train.pop("agent", None)
+    return {**hparams, "train": train}
+
+
+def hparams_hash(hparams: dict[str, Any]) -> str:
+    """The hash of :func:`hparams_key` (``trainer_state.json``'s ``hparams_hash``; the study's check of a record)."""
+    return config_hash(hparams_key(hparams))
 
 
 def split_holdout(train: Catalogue, fraction: float, seed: int) -> tuple[list[Event], list[Event]]:
@@ -91,7 +196,7 @@ def split_holdout(train: Catalogue, fraction: float, seed: int) -> tuple[list[Ev
     return [events[i] for i in fit], [events[i] for i in hold]
 
 
-def evaluate_policy(agent: TD3Agent, events: list[Event], scenarios: list[str], cfg: Config) -> dict[str, float]:
+def evaluate_policy(agent: Agent, events: list[Event], scenarios: list[str], cfg: Config) -> dict[str, float]:
     """Noise-free returns of the greedy policy on ``events`` x ``scenarios`` (platoon model)."""
     returns: list[float]
     returns, collisions, steps, jerks = [], 0, 0, []
@@ -156,11 +261,14 @@ class Trainer:
                               f"{tcfg.collision_penalty!r}")
         if tcfg.terminal not in ("colliding", "all"):
             raise ConfigError(f"config key 'terminal': 'colliding' or 'all', got {tcfg.terminal!r}")
+        if tcfg.agent not in AGENTS:
+            raise ConfigError(f"config key 'agent': must be one of {', '.join(repr(a) for a in AGENTS)}, got "
+                              f"{tcfg.agent!r}")
         td3 = TD3Config.from_dict({**tcfg.td3.to_dict(), "seed": tcfg.seed})
         g, rc = td3.gamma, cfg.reward
         self.terminal_penalty = (g / (1.0 - g) * math.log(rc.ttc_floor / rc.ttc_threshold)
                                  if tcfg.collision_penalty == "contact_forever" and g < 1.0 else 0.0)
-        self.agent = TD3Agent(5, 1, -cfg.av.a_bound, cfg.av.a_bound, td3)
+        self.agent: Agent = make_agent(tcfg.agent, 5, 1, -cfg.av.a_bound, cfg.av.a_bound, td3)
         self.rng = np.random.default_rng(tcfg.seed)
         self.episodes = 0
         self.run: PlatoonRun | None = None
@@ -223,7 +331,7 @@ class Trainer:
         return {"format": "akhcfs_sumo.trainer", "version": 1, "rng": self.rng.bit_generator.state,
                 "episodes": self.episodes, "ep_returns": self.ep_returns, "log": self.log, "episode": ep,
                 "env_steps": self.agent.env_steps, "wall_s": self.wall_s, "best": self.best,
-                "hparams_hash": config_hash(self.hparams)}
+                "hparams_hash": hparams_hash(self.hparams)}
 
     def save(self) -> None:
         """Write checkpoint.pt (agent) then trainer_state.json (both atomic; cross-checked on resume)."""
@@ -241,7 +349,7 @@ class Trainer:
             raise CheckpointError(f"{sp}: corrupt ({exc})") from None
         if s.get("format") != "akhcfs_sumo.trainer":
             raise CheckpointError(f"{sp}: not a trainer state")
-        if s.get("hparams_hash") != config_hash(self.hparams):
+        if s.get("hparams_hash") != hparams_hash(self.hparams):
             raise CheckpointError(f"{sp}: saved with other hyperparameters or data; resume with the same config")
         self.agent.restore(self.out / "checkpoint.pt")
         if self.agent.env_steps != s["env_steps"]:
@@ -271,8 +379,8 @@ class Trainer:
         a = self.agent
         next_eval = (a.env_steps // self.tcfg.eval_every + 1) * self.tcfg.eval_every
         next_ckpt = (a.env_steps // self.tcfg.checkpoint_every + 1) * self.tcfg.checkpoint_every
-        bar = tqdm(total=target, initial=a.env_steps, desc="train td3", unit="step", disable=not self.progress,
-                   mininterval=1.0, dynamic_ncols=True)
+        bar = tqdm(total=target, initial=a.env_steps, desc=f"train {self.tcfg.agent}", unit="step",
+                   disable=not self.progress, mininterval=1.0, dynamic_ncols=True)
         t_seg, s_seg = time.perf_counter(), a.env_steps
         stop: list[int] = []
         restore = _defer_signals(stop)  # Ctrl-C / SIGTERM take effect between platoon steps only
@@ -340,7 +448,9 @@ class Trainer:
             w.writeheader()
             w.writerows(self.log)
             atomic_write_text(self.out / "train_log.csv", buf.getvalue())
-            plot_learning_curve(self.log, self.out / "learning_curve.png")
+            plot_learning_curve(self.log, self.out / "learning_curve.png",
+                                "TD3 car following: learning curve" + (
+                                    " (Stable-Baselines3's TD3)" if self.tcfg.agent == "sb3" else ""))
         atomic_write_text(self.out / "train.json", json.dumps(self.record(), indent=2, default=str) + "\n")
 
     def record(self) -> dict[str, Any]:
@@ -378,7 +488,8 @@ def _tb_writer(path: Path) -> SummaryWriter:
     return SummaryWriter(str(path))
 
 
-def plot_learning_curve(log: list[dict[str, Any]], path: Path) -> None:
+def plot_learning_curve(log: list[dict[str, Any]], path: Path,
+                        title: str = "TD3 car following: learning curve") -> None:
     """Evaluation return and collisions against training steps, as a PNG."""
     steps = [r["env_steps"] for r in log]
     fig = Figure(figsize=(10, 3.6))
@@ -393,7 +504,7 @@ def plot_learning_curve(log: list[dict[str, Any]], path: Path) -> None:
     ax[1].set_xlabel("AV transitions")
     ax[1].set_ylabel("collisions in held-back runs")
     ax[1].grid(alpha=0.3)
-    fig.suptitle("TD3 car following: learning curve")
+    fig.suptitle(title)
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)

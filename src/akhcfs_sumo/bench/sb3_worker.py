@@ -37,7 +37,10 @@ def worker_speed_sb3(cfg_dict: dict[str, Any], steps: int, flush_denormal: bool,
     model = TD3("MlpPolicy", env, learning_rate=cfg.actor_lr, buffer_size=cfg.buffer_size,
                 learning_starts=cfg.update_after, batch_size=cfg.batch_size, tau=cfg.tau, gamma=cfg.gamma,
                 train_freq=(cfg.update_every, "step"), gradient_steps=cfg.update_every,
-                action_noise=NormalActionNoise(np.zeros_like(half), cfg.act_noise * half),
+                # SB3 adds the action noise to its *normalised* action in [-1, 1] (then clips and rescales), the
+                # space our act_noise is a fraction of: sigma is act_noise itself, not act_noise x half-range
+                # (that would be half x the intended noise, e.g. 3x on a [-3, 3] action range)
+                action_noise=NormalActionNoise(np.zeros_like(half), np.full_like(half, cfg.act_noise)),
                 policy_delay=cfg.policy_delay, target_policy_noise=cfg.target_noise,
                 target_noise_clip=cfg.noise_clip, seed=cfg.seed, device="cpu", verbose=0,
                 policy_kwargs=dict(net_arch=dict(pi=list(cfg.actor_hidden), qf=list(cfg.critic_hidden)),

@@ -245,7 +245,9 @@ def add_study_parser(sub: Any) -> argparse.ArgumentParser:
         description="Train TD3 with every seed (and once with policy_delay 500), keep the best held-back, a middle "
                     "and the last policy of each, run td3, hcfs and akhcfs with every one on all test events x 15 "
                     "scenarios (plus CACC and the literal CACC), and write study.md, spectrum.csv, rescue.csv, "
-                    "the figure and study.json. Rerun the same command to continue an interrupted study.")
+                    "the figure and study.json. Stable-Baselines3's TD3 trains beside it on every seed as a peer "
+                    "(sb3_s<seed>, TD3 alone with its policies; peer.csv). Rerun the same command to continue an "
+                    "interrupted study.")
     st.add_argument("--out", default=None, metavar="DIR",
                     help="study folder (default experiments/results/study, with --quick .../study_quick)")
     st.add_argument("--seeds", default=None, help="training seeds: 0-4 (default; --quick: 0-1), 0,1,2, ...")
@@ -261,6 +263,10 @@ def add_study_parser(sub: Any) -> argparse.ArgumentParser:
                     help="the sweeps' backend: process (multiprocessing) or ray")
     st.add_argument("--batch", type=int, default=BATCH_SLOTS, metavar="B",
                     help=f"runs each sweep worker steps together in one SUMO simulation (default {BATCH_SLOTS})")
+    st.add_argument("--no-peer", action="store_true",
+                    help="leave out the Stable-Baselines3 peer (sb3_s<seed> trainings, their sweeps and peer.csv)")
+    st.add_argument("--peer-hybrids", action="store_true",
+                    help="run HCFS and AK-HCFS with the peer's policies too (default: TD3 alone with them)")
     st.add_argument("--no-progress", action="store_true", help="no progress bars (the phase lines stay)")
     st.set_defaults(func=Command("study"))
     return st

@@ -24,9 +24,11 @@ def run(args: argparse.Namespace) -> int:
     """Run or continue the study; 1 if any run of its sweeps failed (rerun to retry them)."""
     if args.steps is not None and args.steps < 1:
         raise UserError(f"--steps must be >= 1, got {args.steps}")
+    if args.no_peer and args.peer_hybrids:
+        raise UserError("--peer-hybrids runs the hybrids with the peer's policies: it cannot go with --no-peer")
     seeds = args.seeds if args.seeds is not None else (QUICK_SEEDS if args.quick else DEFAULT_SEEDS)
     settings = StudySettings(seeds=tuple(parse_seeds(seeds)), quick=args.quick, steps=args.steps,
-                             delay_seed=args.delay_seed)
+                             delay_seed=args.delay_seed, peer=not args.no_peer, peer_hybrids=args.peer_hybrids)
     out = args.out or str(RESULTS_DIR / ("study_quick" if args.quick else "study"))
     info = run_study(settings, out, workers=args.workers, backend=args.backend, batch=args.batch,
                      progress=not args.no_progress)

@@ -2,7 +2,9 @@
 
 Each policy gets its own sweep folder ``<out>/eval/<policy>/`` (:func:`akhcfs_sumo.sweep.run_sweep`: every test
 event x the study's scenarios, seed 0, no companion windows), with the policy set in the configuration of the
-three controllers exactly as ``--policy FILE`` sets it (``policy = {path: FILE, actor_hidden: []}``). CACC runs
+three controllers exactly as ``--policy FILE`` sets it (``policy = {path: FILE, actor_hidden: []}``); the peer's
+policies (Stable-Baselines3's TD3) run with TD3 alone unless ``--peer-hybrids`` (:func:`policy_controllers`): a
+sweep's runs are keyed per controller, so hybrids added later reuse its TD3 runs. CACC runs
 once as configured (``<out>/eval/cacc/``) and once literally, standstill gap 0 (R7, ``<out>/eval/cacc_literal/``).
 The sweep resumes by itself: a rerun skips the finished runs (and starts no worker when all are done).
 """
@@ -18,10 +20,19 @@ from typing import Any
 from akhcfs_sumo.config import Config, build_config
 from akhcfs_sumo.data.events import Event
 from akhcfs_sumo.sim.batch import DEFAULT_SLOTS
+from akhcfs_sumo.study.plan import PROJECT_AGENT
 from akhcfs_sumo.sweep import run_sweep
 
 POLICY_CONTROLLERS = ("td3", "hcfs", "akhcfs")
 """the controllers that run a policy of the spectrum"""
+
+
+def policy_controllers(agent: str, peer_hybrids: bool) -> tuple[str, ...]:
+    """The controllers a policy of learner ``agent`` runs with.
+
+    All three for the project's policies; TD3 alone for the peer's unless ``peer_hybrids``.
+    """
+    return POLICY_CONTROLLERS if agent == PROJECT_AGENT or peer_hybrids else ("td3",)
 
 
 def policy_overrides(path: Path) -> list[str]:
@@ -40,10 +51,10 @@ def sweep(controllers: Sequence[str], cfg_for: Callable[[str], Config], events: 
 
 
 def evaluate_policy(policy_file: Path, events: Sequence[Event], scenarios: Sequence[str], out_dir: Path,
-                    **kw: Any) -> dict[str, Any]:
-    """TD3, HCFS and AK-HCFS with the policy in ``policy_file``, in ``out_dir``."""
-    cfgs = {c: build_config(c, None, policy_overrides(policy_file)) for c in POLICY_CONTROLLERS}
-    return sweep(POLICY_CONTROLLERS, cfgs.__getitem__, events, scenarios, out_dir, **kw)
+                    controllers: Sequence[str] = POLICY_CONTROLLERS, **kw: Any) -> dict[str, Any]:
+    """``controllers`` (default TD3, HCFS and AK-HCFS) with the policy in ``policy_file``, in ``out_dir``."""
+    cfgs = {c: build_config(c, None, policy_overrides(policy_file)) for c in controllers}
+    return sweep(tuple(controllers), cfgs.__getitem__, events, scenarios, out_dir, **kw)
 
 
 def evaluate_cacc(overrides: Sequence[str], events: Sequence[Event], scenarios: Sequence[str], out_dir: Path,

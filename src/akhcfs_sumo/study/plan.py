@@ -2,8 +2,9 @@
 
 Trainings (:func:`training_specs`): for every seed the paper's TD3 (``controllers/td3.yaml``, the configuration
 ``akhcfs train`` uses), named ``s<seed>``; plus one training with the literal ``td3.policy_delay: 500``
-(docs/paper_readings.md R16), named ``d500``, on the first seed. ``--quick`` shortens every training
-(:data:`QUICK_TRAIN`).
+(docs/paper_readings.md R16), named ``d500``, on the first seed; and for every seed the peer, Stable-Baselines3's
+TD3 with the same settings (``train.agent: sb3``, :mod:`akhcfs_sumo.agents.sb3_td3`), named ``sb3_s<seed>``
+(``--no-peer`` leaves it out). ``--quick`` shortens every training (:data:`QUICK_TRAIN`).
 
 Policies (:func:`select_policies`), three per training, chosen by rules fixed before anything runs
 (docs/study.md):
@@ -16,6 +17,9 @@ Policies (:func:`select_policies`), three per training, chosen by rules fixed be
 * ``<training>_last``: the last snapshot (the end of the training).
 
 Two choices with the same weights are one policy: the later name is evaluated as the first (:func:`weights_hash`).
+
+The peer's policies are selected by the same rules (``sb3_s<seed>_best``, ...); the project's agent and the peer are
+compared per seed by :data:`PEER_RULE` (:func:`at_least_as_good`), fixed before anything runs.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+import math
 import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -50,6 +55,18 @@ KINDS = ("best", "mid", "last")
 """the policies kept from each training"""
 CACC_RUNS = {"cacc": [], "cacc_literal": ["cacc.standstill_gap=0"]}
 """the CACC sweeps: the default CACC, and the literal one (standstill gap 0, R7): name -> config overrides"""
+PROJECT_AGENT = "td3"
+"""``train.agent`` of the project's trainings (``s<seed>``, ``d500``): the package's TD3Agent"""
+PEER_AGENT = "sb3"
+"""``train.agent`` of the peer trainings: Stable-Baselines3's TD3 (issue 10 item 1)"""
+PEER_PREFIX = "sb3_"
+"""the peer of training ``s<seed>`` is ``sb3_s<seed>``"""
+PEER_KINDS = ("best", "last")
+"""the policies of each seed that the comparison of the two agents puts side by side"""
+PEER_RULE = ("the project's agent is at least as good as Stable-Baselines3's on a seed and kind if its policy has "
+             "fewer held-back collisions, or as many and a mean held-back return at least as high (held-back: the "
+             "train events held back from training, as for the selection; not the test split)")
+"""how the project's TD3 and the peer are compared per seed and kind (:func:`at_least_as_good`), printed on the page"""
 
 
 @dataclass(frozen=True)
@@ -66,6 +83,11 @@ class StudySettings:
     """seed of the ``policy_delay: 500`` training (None: the first seed)"""
     train_config: str = str(CONTROLLERS_DIR / "td3.yaml")
     """the training configuration (``akhcfs train --train-config``)"""
+    peer: bool = True
+    """train Stable-Baselines3's TD3 too, one ``sb3_s<seed>`` per seed, and evaluate its policies (not part of the
+    scope: a folder may gain the peer later, as it may gain seeds)"""
+    peer_hybrids: bool = False
+    """run HCFS and AK-HCFS with the peer's policies too (default: TD3 alone)"""
 
     def train_overrides(self) -> list[str]:
         """Overrides applied to every training (quick schedule, ``steps``)."""
@@ -80,7 +102,10 @@ class StudySettings:
         return list(QUICK_SCENARIOS) if self.quick else mixed_scenarios(4)
 
     def scope(self) -> dict[str, Any]:
-        """What a results folder must agree on to be continued (the seeds may grow; nothing else may change)."""
+        """What a results folder must agree on to be continued.
+
+        The seeds and the peer (:attr:`peer`, :attr:`peer_hybrids`) may be added to a folder; nothing else may change.
+        """
         return {"quick": self.quick, "steps": self.steps, "train_config": Path(self.train_config).name,
                 "n_events": self.n_events(), "scenarios": self.scenarios()}
 
@@ -93,6 +118,8 @@ class TrainingSpec:
     seed: int
     overrides: tuple[str, ...] = ()
     """training overrides beyond the study's own (e.g. the literal policy delay)"""
+    agent: str = PROJECT_AGENT
+    """the learner (``train.agent``): the project's TD3 or the peer"""
 
 
 @dataclass
@@ -117,6 +144,8 @@ class PolicyChoice:
     """an earlier policy with the same weights (evaluated once, under that name), or empty"""
     file: str = ""
     """the copy under ``<out>/policies/``"""
+    agent: str = PROJECT_AGENT
+    """the training's learner (``train.agent``)"""
 
     def as_dict(self) -> dict[str, Any]:
         """Plain fields (for study.json)."""
@@ -124,21 +153,38 @@ class PolicyChoice:
 
 
 def training_specs(settings: StudySettings) -> list[TrainingSpec]:
-    """The trainings of the study: ``s<seed>`` for every seed, then ``d500``."""
+    """The trainings of the study: ``s<seed>`` for every seed, then ``d500``, then ``sb3_s<seed>`` (the peer)."""
     if not settings.seeds:
         raise UserError("the study needs at least one seed")
     specs = [TrainingSpec(f"s{s}", s) for s in settings.seeds]
     d_seed = settings.seeds[0] if settings.delay_seed is None else settings.delay_seed
     specs.append(TrainingSpec(f"d{LITERAL_DELAY}", d_seed, (f"td3.policy_delay={LITERAL_DELAY}",)))
+    if settings.peer:
+        specs += [TrainingSpec(f"{PEER_PREFIX}s{s}", s, agent=PEER_AGENT) for s in settings.seeds]
     return specs
 
 
 def train_config(settings: StudySettings, spec: TrainingSpec) -> TrainConfig:
-    """The :class:`TrainConfig` of one training: the training configuration, the study's overrides, the seed."""
+    """The :class:`TrainConfig` of one training.
+
+    The training configuration, the study's overrides, the seed and the learner (the spec's, whatever the
+    configuration file says).
+    """
     path = Path(settings.train_config)
     data = read_yaml(path).get("train", {}) or {}
     return from_dict(TrainConfig, apply_overrides(data, [*settings.train_overrides(), f"seed={spec.seed}",
-                                                         *spec.overrides]), prefix="train")
+                                                         f"agent={spec.agent}", *spec.overrides]), prefix="train")
+
+
+def at_least_as_good(project: tuple[float, float], peer: tuple[float, float]) -> bool | None:
+    """:data:`PEER_RULE` on ``(held-back collisions, mean held-back return)`` of the two policies.
+
+    None if a number is missing (a training without held-back evaluations).
+    """
+    if not all(math.isfinite(v) for v in (*project, *peer)):
+        return None
+    (c_p, r_p), (c_s, r_s) = project, peer
+    return c_p < c_s or (c_p == c_s and r_p >= r_s)
 
 
 def snapshots(train_dir: Path) -> dict[int, Path]:
@@ -199,7 +245,7 @@ def select_policies(train_dir: Path, spec: TrainingSpec, total_steps: int, polic
             name=f"{spec.name}_{kind}", training=spec.name, seed=spec.seed, kind=kind, source=str(src),
             env_steps=step, policy_delay=policy_delay, heldback_collisions=ev.get("eval_collisions", float("nan")),
             heldback_runs=ev.get("eval_runs", float("nan")),
-            heldback_return=ev.get("eval_mean_return", float("nan")), weights=weights_hash(src)))
+            heldback_return=ev.get("eval_mean_return", float("nan")), weights=weights_hash(src), agent=spec.agent))
     return out
 
 

@@ -1,7 +1,8 @@
 """The study's trainings: each one :class:`akhcfs_sumo.train.Trainer` in ``<out>/train/<name>/``, resumable.
 
-A training is done when its folder has a ``train.json`` for the same hyperparameters and at least
-``total_steps`` transitions; an interrupted one (``trainer_state.json`` without a finished ``train.json``) is
+A training is done when its folder has a ``train.json`` for the same hyperparameters (compared by
+:func:`akhcfs_sumo.train.hparams_hash`: a record made before ``train.agent`` existed is a ``td3`` training) and
+at least ``total_steps`` transitions; an interrupted one (``trainer_state.json`` without a finished ``train.json``) is
 resumed exactly (``Trainer.resume``); a folder holding a training with other hyperparameters is refused. With
 ``workers > 1`` the trainings run side by side in worker processes (spawn; one torch thread each, as
 ``akhcfs train`` asks with :func:`~akhcfs_sumo.agents.td3.configure_torch`); the sweep's ``--backend`` does not
@@ -20,11 +21,11 @@ from pathlib import Path
 from typing import Any
 
 from akhcfs_sumo.agents.td3 import configure_torch
-from akhcfs_sumo.config import build_config, config_hash
+from akhcfs_sumo.config import build_config
 from akhcfs_sumo.data.build import load_data
 from akhcfs_sumo.errors import UserError
 from akhcfs_sumo.study.plan import StudySettings, TrainingSpec, train_config
-from akhcfs_sumo.train import Trainer
+from akhcfs_sumo.train import Trainer, hparams_hash
 
 
 def finished(out: Path, trainer: Trainer) -> bool:
@@ -33,8 +34,8 @@ def finished(out: Path, trainer: Trainer) -> bool:
     if not rec_p.is_file():
         return False
     rec = json.loads(rec_p.read_text())
-    if config_hash(rec.get("hyperparameters") or {}) != config_hash(json.loads(json.dumps(trainer.hparams,
-                                                                                         default=str))):
+    if hparams_hash(rec.get("hyperparameters") or {}) != hparams_hash(json.loads(json.dumps(trainer.hparams,
+                                                                                           default=str))):
         raise UserError(f"{out} holds a training with other hyperparameters; use another --out (or delete it)")
     return int(rec.get("env_steps", 0)) >= trainer.tcfg.total_steps
 
@@ -49,7 +50,8 @@ def summary(spec: TrainingSpec, out: Path, trainer: Trainer, skipped: bool, wall
     """What the study records of a finished training (from its ``train.json``)."""
     rec = json.loads((out / "train.json").read_text())
     tcfg = trainer.tcfg
-    return {"name": spec.name, "seed": spec.seed, "skipped": skipped, "env_steps": rec.get("env_steps"),
+    return {"name": spec.name, "seed": spec.seed, "agent": spec.agent, "skipped": skipped,
+            "env_steps": rec.get("env_steps"),
             "total_steps": tcfg.total_steps, "policy_delay": tcfg.td3.policy_delay,
             "train_wall_s": rec.get("wall_s"), "wall_s": round(wall_s, 2),
             "best_eval": rec.get("best_eval"), "last_eval": {k: (rec.get("last_eval") or {}).get(k) for k in (
@@ -75,7 +77,8 @@ def describe(s: dict[str, Any]) -> str:
     """One progress line for a finished training."""
     b = s.get("best_eval") or {}
     what = "already trained" if s["skipped"] else f"trained in {s['wall_s']:.0f} s"
-    return (f"study: train {s['name']} (seed {s['seed']}, policy_delay {s['policy_delay']}): {what}, "
+    agent = "" if s.get("agent", "td3") == "td3" else f"{s['agent']}, "
+    return (f"study: train {s['name']} ({agent}seed {s['seed']}, policy_delay {s['policy_delay']}): {what}, "
             f"{s['env_steps']} transitions; best held-back evaluation at {b.get('env_steps')} "
             f"({b.get('eval_collisions', math.nan):.0f} collisions, return {b.get('eval_mean_return', math.nan):.1f})")
 
