@@ -18,6 +18,7 @@ import math
 from typing import Any, NamedTuple
 
 from akhcfs_sumo.config import Config
+from akhcfs_sumo.controllers.akhcfs import AKHCFSController
 from akhcfs_sumo.controllers.base import Controller
 from akhcfs_sumo.jit import Kernel, formula
 from akhcfs_sumo.vehicles.lag import LagParams, clip_command, lag_params, lag_step
@@ -65,7 +66,7 @@ def braking_margin(x: float, v: float, a: float, u: float, x_p: float, v_p: floa
         x += dt * v
         v_p = max(v_p - b_p * dt, 0.0)
         x_p += dt * v_p
-        g = bumper_gap(x_p, x, s.length)
+        g: float = bumper_gap(x_p, x, s.length)
         low = min(low, g)
         if v <= 0.0:  # the AV stands: the gap can only grow from here (the predecessor does not reverse)
             return low
@@ -148,6 +149,4 @@ class AKHCFSSafetyFiltered(SafetyFiltered):
 
     def __init__(self, cfg: Config, policy_path: Any = None, pred_decel: float | None = None,
                  margin: float = DEFAULT_MARGIN, **overrides: Any) -> None:
-        from akhcfs_sumo.controllers.akhcfs import AKHCFSController
-
         super().__init__(AKHCFSController(cfg, policy_path, **overrides), cfg, pred_decel, margin)
