@@ -49,8 +49,12 @@ class ModelBackend:
         return False
 
     def place_head(self, state: PlatoonState, x: float) -> None:
-        """The head's front bumper to ``x`` (the model holds no other state)."""
-        state.x[0] = float(x)
+        """The head's front bumper to ``x`` (the model holds no other state).
+
+        With ``head_x`` given the head stays where that trajectory puts it (it already holds the jump).
+        """
+        if self.head_x is None:
+            state.x[0] = float(x)
 
     def colliding_followers(self) -> list[int]:
         """The model reports no collisions itself (the run checks gaps)."""
