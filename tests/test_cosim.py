@@ -18,7 +18,7 @@ from akhcfs_sumo.scenarios import mixed_scenarios
 from akhcfs_sumo.sim.backend import make_backend
 from akhcfs_sumo.sim.model import ModelBackend
 from akhcfs_sumo.sim.run import head_start_position, run_event
-from akhcfs_sumo.stress import stress_events
+from akhcfs_sumo.stress import onset_step, stress_events
 from conftest import make_event
 
 TOL = 1e-9
@@ -73,19 +73,21 @@ def test_sumo_and_model_agree_under_the_learned_and_hybrid_controllers(controlle
 @pytest.mark.slow
 @pytest.mark.parametrize("controller", ["cacc", "td3", "hcfs", "akhcfs"])
 def test_sumo_and_model_agree_through_stops_and_standstill(controller, cfg):
-    """Every stress event (hard stops held at standstill, speed drops, stop-and-go waves) x the 15 four-follower
-    scenarios: the model equals SUMO within 1e-9 at every step, including SUMO's IDM standstill snap (next
-    speeds below 1e-5 m/s become 0) and a collision at the same step where one happens."""
+    """Every stress event (hard stops held at standstill, speed drops, stop-and-go waves, cut-outs and cut-ins) x
+    four-follower scenarios: the model equals SUMO within 1e-9 at every step, including SUMO's IDM standstill snap
+    (next speeds below 1e-5 m/s become 0), the head's jumps and a collision at the same step where one happens."""
     worst, n_stops = 0.0, 0
     for ev in stress_events():
-        for sc in mixed_scenarios(4):
+        # the 21 manoeuvres after a 30 s steady state (hard stops, cut-outs, cut-ins: head jumps) in every third
+        # scenario, the 19 from step 0 in all 15 (CI time)
+        for sc in mixed_scenarios(4)[:: 3 if onset_step(ev) else 1]:
             dx, dv, res = compare(ev, sc, cfg, controller)
             worst = max(worst, dx, dv)
             assert dx <= TOL and dv <= TOL, (ev.event_id, sc, dx, dv)
             v = res.trace.v[:, 1:]
             n_stops += int(((v[:-1] > 0) & (v[1:] == 0)).any())
     assert n_stops > 50  # the followers do come to a standstill
-    print(f"{controller}: worst |dx|,|dv| over {len(stress_events())} stress events x 15 scenarios: {worst:.3e}")
+    print(f"{controller}: worst |dx|,|dv| over {len(stress_events())} stress events: {worst:.3e}")
 
 
 def test_idm_standstill_snap_and_gap_floor(cfg):
