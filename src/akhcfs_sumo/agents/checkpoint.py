@@ -46,8 +46,11 @@ def _digest(obj: Any) -> str:
     return h.hexdigest()
 
 
-def _read_checkpoint(p: Path) -> dict[str, Any]:
-    """Verified ``state`` dict of a TD3 checkpoint; CheckpointError naming ``p`` and the problem."""
+def read_verified(p: Path, fmt: str, version: int, what: str) -> dict[str, Any]:
+    """Verified ``state`` dict of a checkpoint of format ``fmt`` / ``version``; CheckpointError naming ``p``.
+
+    ``what`` names the kind of checkpoint in the messages (the TD3 agent's and the SB3 peer's share this reader).
+    """
     if not p.is_file():
         raise CheckpointError(f"checkpoint {p}: no such file")
     try:
@@ -55,16 +58,20 @@ def _read_checkpoint(p: Path) -> dict[str, Any]:
     except Exception as exc:  # torch raises many types (RuntimeError, UnpicklingError, KeyError, EOFError...)
         raise CheckpointError(f"checkpoint {p}: not a readable torch checkpoint, corrupt or truncated "
                               f"({_one_line(exc)})") from None
-    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-        raise CheckpointError(f"checkpoint {p}: not a TD3 agent checkpoint (no format marker "
-                              f"'{CHECKPOINT_FORMAT}')")
-    if payload.get("version") != CHECKPOINT_VERSION:
+    if not isinstance(payload, dict) or payload.get("format") != fmt:
+        raise CheckpointError(f"checkpoint {p}: not a {what} checkpoint (no format marker '{fmt}')")
+    if payload.get("version") != version:
         raise CheckpointError(f"checkpoint {p}: layout version {payload.get('version')!r}, this code reads "
-                              f"{CHECKPOINT_VERSION}")
+                              f"{version}")
     state = payload.get("state")
     if not isinstance(state, dict) or payload.get("checksum") != _digest(state):
         raise CheckpointError(f"checkpoint {p}: checksum mismatch, the file is corrupt")
     return state
+
+
+def _read_checkpoint(p: Path) -> dict[str, Any]:
+    """Verified ``state`` dict of a TD3 checkpoint; CheckpointError naming ``p`` and the problem."""
+    return read_verified(p, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "TD3 agent")
 
 
 def _check_match(p: Path, f_obs: int, f_act: int, f_cfg: TD3Config, obs_dim: int | None,

@@ -74,8 +74,9 @@ from stable_baselines3 import TD3
 from stable_baselines3.common.logger import Logger
 from torch import nn
 
-from akhcfs_sumo.agents.checkpoint import _digest, _one_line
+from akhcfs_sumo.agents.checkpoint import _digest, _one_line, read_verified
 from akhcfs_sumo.agents.networks import NumpyActor
+from akhcfs_sumo.agents.td3 import TD3Agent
 from akhcfs_sumo.agents.td3_config import TD3Config
 from akhcfs_sumo.errors import CheckpointError, ConfigError
 from akhcfs_sumo.export import mlp_layers
@@ -265,22 +266,9 @@ class SB3TD3Agent:
 
     # ------------------------------------------------------------------------------------------ acting
 
-    def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
-        """Action in env units for ``(obs_dim,)`` (or ``(batch, obs_dim)``) observations (as TD3Agent.act).
-
-        ``explore=False``: SB3's deterministic actor, no noise and no random stream touched. ``explore=True``:
-        uniform random in [-1, 1] during the first ``start_steps`` observed steps, afterwards the actor output plus
-        N(0, act_noise) in the normalised space, clipped to [-1, 1]; then mapped onto the bounds.
-        """
-        if explore and self.env_steps < self.cfg.start_steps:
-            shape = (*np.shape(obs)[:-1], self.act_dim)
-            a = self._rng_act.uniform(-1.0, 1.0, size=shape)
-        else:
-            a = self._actor(obs)
-            if explore and self.cfg.act_noise > 0.0:
-                a = a + self._rng_act.normal(0.0, self.cfg.act_noise, size=a.shape)
-                np.clip(a, -1.0, 1.0, out=a)
-        return (self._center + self._half * a).astype(np.float32)
+    act = TD3Agent.act
+    """Action in env units, exactly TD3Agent's rule (warm-up uniform, then actor + N(0, act_noise) in the
+    normalised space, clipped, mapped onto the bounds), on this agent's own random stream and actor."""
 
     def _actor(self, obs: np.ndarray) -> np.ndarray:
         """SB3's actor's normalised output in [-1, 1], by the package's actor forward on SB3's current weights."""
@@ -389,23 +377,7 @@ class SB3TD3Agent:
     @staticmethod
     def _read(p: Path) -> dict[str, Any]:
         """The verified ``state`` of a checkpoint; CheckpointError naming ``p`` and the problem."""
-        if not p.is_file():
-            raise CheckpointError(f"checkpoint {p}: no such file")
-        try:
-            payload = torch.load(p, map_location="cpu", weights_only=True)
-        except Exception as exc:  # torch raises many types for corrupt / truncated / foreign files
-            raise CheckpointError(f"checkpoint {p}: not a readable torch checkpoint, corrupt or truncated "
-                                  f"({_one_line(exc)})") from None
-        if not isinstance(payload, dict) or payload.get("format") != SB3_CHECKPOINT_FORMAT:
-            raise CheckpointError(f"checkpoint {p}: not a Stable-Baselines3 TD3 agent checkpoint (no format marker "
-                                  f"'{SB3_CHECKPOINT_FORMAT}')")
-        if payload.get("version") != SB3_CHECKPOINT_VERSION:
-            raise CheckpointError(f"checkpoint {p}: layout version {payload.get('version')!r}, this code reads "
-                                  f"{SB3_CHECKPOINT_VERSION}")
-        state = payload.get("state")
-        if not isinstance(state, dict) or payload.get("checksum") != _digest(state):
-            raise CheckpointError(f"checkpoint {p}: checksum mismatch, the file is corrupt")
-        return state
+        return read_verified(p, SB3_CHECKPOINT_FORMAT, SB3_CHECKPOINT_VERSION, "Stable-Baselines3 TD3 agent")
 
     @classmethod
     def load(cls, path: str | Path) -> SB3TD3Agent:
