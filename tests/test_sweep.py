@@ -40,6 +40,9 @@ from akhcfs_sumo.sweep import (
     string_stability,
     task_key,
 )
+from akhcfs_sumo.sweep.pool import run_pool
+from akhcfs_sumo.sweep.tasks import plan_sweep
+from akhcfs_sumo.sweep.worker import WorkerSettings
 from conftest import make_event
 
 PY = sys.executable
@@ -458,6 +461,22 @@ def test_experiment_is_the_sweep_with_one_controller(tmp_path, catalogue):
     cols = [c for c in EXPERIMENT_COLUMNS if c != "wall_s"]
     pd.testing.assert_frame_equal(exp[cols], sw[cols].sort_values(["scenario", "event_id", "follower"],
                                                                   kind="stable").reset_index(drop=True))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("batch", [1, 4])
+def test_a_worker_that_returned_its_chunk_leaves_no_in_flight_note(tmp_path, catalogue, batch):
+    """An idle worker must have no note: the parent stops workers whose note went stale, and one stopped while it
+    waits on the task queue (holding the queue's read lock) leaves the pool unable to hand out a task or to
+    terminate: a sweep with a hung run then never returned (seen in CI)."""
+    plan = plan_sweep(["cacc"], ["HAAA", "AHAA"], list(catalogue.subset("test"))[:1], [0], max_steps=20)
+    inflight = tmp_path / "inflight"
+    seen: list[list[str]] = []
+    settings = WorkerSettings(inflight_dir=str(inflight), batch_slots=batch, run_timeout_s=None)
+    run_pool(plan.tasks[:1] if batch == 1 else plan.tasks, backend="process", workers=1, settings=settings,
+             max_tasks_per_child=None, max_attempts=1, ray_ctx=None, poll_s=0.2,
+             on_record=lambda rec: seen.append(sorted(p.name for p in inflight.iterdir() if p.name.isdigit())))
+    assert seen == [[]] * len(seen) and len(seen) == (1 if batch == 1 else 2)
 
 
 @pytest.mark.slow

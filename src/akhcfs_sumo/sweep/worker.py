@@ -120,6 +120,19 @@ def _touch_inflight(settings: WorkerSettings | None) -> None:
         os.utime(Path(settings.inflight_dir) / str(os.getpid()))
 
 
+def _clear_inflight(settings: WorkerSettings | None) -> None:
+    """Remove this worker's in-flight note: its chunk is done and it goes back to the pool's queue.
+
+    An idle worker must have no note: the parent stops workers whose note has gone stale, and a worker stopped
+    while it waits on the task queue (holding the queue's read lock) would leave the pool unable to hand out a task
+    or to terminate.
+    """
+    if settings is None or not settings.inflight_dir:
+        return
+    with contextlib.suppress(OSError):
+        (Path(settings.inflight_dir) / str(os.getpid())).unlink()
+
+
 def _rss_mb() -> tuple[float, float]:
     """(current RSS, peak RSS) of this process [MiB]."""
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -332,13 +345,16 @@ def execute_chunk(tasks: list[Task]) -> list[dict[str, Any]]:
         settings = _WORKER.get("settings")
     slots = settings.batch_slots if settings is not None else DEFAULT_SLOTS
     _note_inflight(settings, "\n".join(t.key for t in tasks))
-    if slots > 1 and len(tasks) > 1 and all(batchable(t) for t in tasks):
-        return list(_run_batch(tasks, slots, catch=True))
-    out = []
-    for t in tasks:
-        out.append(_run(t, catch=True))
-        _touch_inflight(settings)
-    return out
+    try:
+        if slots > 1 and len(tasks) > 1 and all(batchable(t) for t in tasks):
+            return list(_run_batch(tasks, slots, catch=True))
+        out = []
+        for t in tasks:
+            out.append(_run(t, catch=True))
+            _touch_inflight(settings)
+        return out
+    finally:
+        _clear_inflight(settings)
 
 
 def run_chunk_in_process(tasks: list[Task], slots: int = DEFAULT_SLOTS) -> Iterator[dict[str, Any]]:
@@ -361,7 +377,10 @@ def execute_task(task: Task) -> dict[str, Any]:
         init_worker(settings or WorkerSettings(ignore_sigint=False))
         settings = _WORKER.get("settings")
     _note_inflight(settings, task.key)
-    return _run(task, catch=True)
+    try:
+        return _run(task, catch=True)
+    finally:
+        _clear_inflight(settings)
 
 
 def run_in_process(task: Task) -> dict[str, Any]:
