@@ -272,3 +272,47 @@ def test_quick_study_gains_the_peer(quick_study):
     rescue = pd.read_csv(out / "rescue.csv", keep_default_na=False, na_values=[""])
     assert set(rescue[rescue["agent"] == "sb3"]["policy"]) == set(peer_rows["policy"])
     assert (out / "verdict.csv").read_text() == old_verdict
+
+
+@pytest.mark.slow
+def test_sigterm_during_parallel_trainings_stops_them_with_checkpoints(tmp_path):
+    """SIGTERM reaches only the study's own process: the trainings in its worker processes must save and stop too
+    (they went on to their end before), and the same command resumes them."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "study"
+    cmd = [sys.executable, "-m", "akhcfs_sumo.cli", "study", "--quick", "--steps", "200000", "--workers", "2",
+           "--no-peer", "--no-progress", "--out", str(out)]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    assert p.stdout is not None
+    lines = []
+    try:
+        for line in p.stdout:
+            lines.append(line)
+            if "in worker processes" in line:
+                break
+        deadline = time.time() + 240
+        while len(list(out.glob("train/*/tb"))) < 2:  # both trainings in their loop (the log folder is made first)
+            assert time.time() < deadline and p.poll() is None, "".join(lines)
+            time.sleep(0.5)
+        time.sleep(5.0)
+    except BaseException:
+        p.kill()
+        raise
+    t0 = time.time()
+    try:
+        p.send_signal(signal.SIGTERM)
+        rest, _ = p.communicate(timeout=120)
+    finally:
+        p.kill()  # whatever happened above, nothing of it outlives the test
+    assert p.returncode == 143, "".join(lines) + rest
+    assert time.time() - t0 < 60  # a checkpoint each, not the 200000 transitions
+    states = {f.parent.name: json.loads(f.read_text()) for f in sorted(out.glob("train/*/trainer_state.json"))}
+    assert sorted(states) == ["s0", "s1"] and all(0 < s["env_steps"] < 200000 for s in states.values()), states
+    assert not (out / "train" / "d500").exists()  # queued, never started
+    assert not (out / "train" / ".stop").exists()

@@ -11,9 +11,12 @@ apply to them.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import multiprocessing
+import os
+import signal
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -23,7 +26,7 @@ from typing import Any
 from akhcfs_sumo.agents.td3 import configure_torch
 from akhcfs_sumo.config import build_config
 from akhcfs_sumo.data.build import load_data
-from akhcfs_sumo.errors import UserError
+from akhcfs_sumo.errors import Terminated, UserError
 from akhcfs_sumo.study.plan import StudySettings, TrainingSpec, train_config
 from akhcfs_sumo.train import Trainer, hparams_hash
 
@@ -59,8 +62,14 @@ def summary(spec: TrainingSpec, out: Path, trainer: Trainer, skipped: bool, wall
 
 
 def train_one(settings: StudySettings, spec: TrainingSpec, out_dir: str, data: str | None = None,
-              progress: bool = False) -> dict[str, Any]:
-    """Run (or resume, or skip) one training; its :func:`summary` (``skipped`` True if it was already done)."""
+              progress: bool = False, stop_file: str | None = None) -> dict[str, Any]:
+    """Run (or resume, or skip) one training; its :func:`summary` (``skipped`` True if it was already done).
+
+    ``stop_file``: if it exists when the training would start, the study is being stopped: raise
+    :class:`~akhcfs_sumo.errors.Terminated` at once (a worker that picks a queued training up after the stop).
+    """
+    if stop_file is not None and Path(stop_file).exists():
+        raise Terminated()
     configure_torch(threads=1, flush_denormal=True)  # tiny networks: one thread is fastest (docs/td3.md)
     out = Path(out_dir)
     trainer = _trainer(settings, spec, out, data, progress)
@@ -81,6 +90,18 @@ def describe(s: dict[str, Any]) -> str:
     return (f"study: train {s['name']} ({agent}seed {s['seed']}, policy_delay {s['policy_delay']}): {what}, "
             f"{s['env_steps']} transitions; best held-back evaluation at {b.get('env_steps')} "
             f"({b.get('eval_collisions', math.nan):.0f} collisions, return {b.get('eval_mean_return', math.nan):.1f})")
+
+
+STOP_FILE = ".stop"
+"""written into the trainings' folder while a study stops (:func:`train_one` then starts nothing)"""
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Send SIGTERM to the pool's worker processes (each running training then saves a checkpoint and stops)."""
+    procs = getattr(pool, "_processes", None) or {}  # the executor's own pid -> process map (no public accessor)
+    for proc in list(procs.values()):
+        with contextlib.suppress(OSError, AttributeError, TypeError):
+            os.kill(proc.pid, signal.SIGTERM)
 
 
 def run_trainings(settings: StudySettings, specs: Sequence[TrainingSpec], train_root: Path, workers: int,
@@ -105,9 +126,12 @@ def run_trainings(settings: StudySettings, specs: Sequence[TrainingSpec], train_
         return [results[s.name] for s in specs]
     ctx = multiprocessing.get_context("spawn")
     n = min(workers, len(todo))
-    with ProcessPoolExecutor(max_workers=n, mp_context=ctx) as pool:
+    stop = train_root / STOP_FILE
+    stop.unlink(missing_ok=True)
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx)
+    try:
         futures: dict[Future[dict[str, Any]], str] = {
-            pool.submit(train_one, settings, spec, str(train_root / spec.name), data, False): spec.name
+            pool.submit(train_one, settings, spec, str(train_root / spec.name), data, False, str(stop)): spec.name
             for spec in todo}
         log(f"study: training {', '.join(s.name for s in todo)} ({n} at a time, in worker processes)")
         pending = set(futures)
@@ -117,4 +141,14 @@ def run_trainings(settings: StudySettings, specs: Sequence[TrainingSpec], train_
                 s = f.result()
                 results[s["name"]] = s
                 log(describe(s))
+    except BaseException:
+        # Ctrl-C reaches the workers by the terminal; SIGTERM (or an error here) only this process: pass it on, so
+        # that every running training saves its checkpoint and stops now, instead of the pool waiting for them to end;
+        # the stop file keeps a worker from starting a training already handed to the pool's queue
+        stop.write_text("stopping\n")
+        _stop_workers(pool)
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+        stop.unlink(missing_ok=True)
     return [results[s.name] for s in specs]
