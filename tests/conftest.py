@@ -77,6 +77,15 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
+def default_sigint() -> None:
+    """``preexec_fn`` for a child that a test interrupts with SIGINT: Ctrl-C's default action, whatever this process
+    inherited (a test run started in the background, e.g. under ``nohup``, ignores SIGINT, and so would its
+    children: Python then installs no KeyboardInterrupt handler)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def make_event(v: np.ndarray, event_id: str = "syn:test", dt: float = 0.1) -> Event:
     """An event whose leader drives the speed profile ``v`` (positions by Euler integration)."""
     v = np.asarray(v, dtype=float)

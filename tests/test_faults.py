@@ -16,6 +16,7 @@ import pytest
 
 from akhcfs_sumo.cli import main
 from akhcfs_sumo.errors import SumoError
+from conftest import default_sigint
 
 AKHCFS = [sys.executable, "-m", "akhcfs_sumo.cli"]
 
@@ -118,7 +119,8 @@ def test_signal_during_experiment_then_resume_equals_uninterrupted(tmp_path, sig
     ref = tmp_path / "ref"
     subprocess.run([*base, "--out", str(ref)], check=True, capture_output=True, timeout=300)
     out = tmp_path / "cut"
-    proc = subprocess.Popen([*base, "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([*base, "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=default_sigint)
     _wait_for(lambda: (out / "runs").is_dir() and len(list((out / "runs").glob("*.json"))) >= 5)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)

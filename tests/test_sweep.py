@@ -43,7 +43,7 @@ from akhcfs_sumo.sweep import (
 from akhcfs_sumo.sweep.pool import run_pool
 from akhcfs_sumo.sweep.tasks import plan_sweep
 from akhcfs_sumo.sweep.worker import WorkerSettings
-from conftest import make_event
+from conftest import default_sigint, make_event
 
 PY = sys.executable
 TABLES = ("results.csv", "runs.csv", "failed.csv")
@@ -293,7 +293,8 @@ def start(plugin_dir: Path, out: Path, workers: int = 2, controllers: str = "slo
     interruption tests stop the sweep part-way), a larger one runs the chunks batched."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(plugin_dir), os.environ.get("PYTHONPATH", "")]))
     return subprocess.Popen([PY, str(plugin_dir / "driver.py"), str(out), str(workers), controllers, str(n_events),
-                             backend, str(batch)], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                             backend, str(batch)], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            preexec_fn=default_sigint)
 
 
 def wait_records(out: Path, n: int, timeout: float = 90.0) -> None:
