@@ -71,8 +71,10 @@ gui: $(STAMP)
 		$(if $(STEPS),--steps $(STEPS)) $(DATA_ARG)
 
 # Train the TD3 policy (controllers/td3.yaml) and ship it as controllers/td3_policy.pt with its curve and log.
+# TRAIN_STEPS=N: N transitions instead of total_steps (CI trains a short one).
 train: $(STAMP)
-	$(AKHCFS) train --out runs/td3 --export controllers/td3_policy.pt $(if $(RESUME),--resume,--force)
+	$(AKHCFS) train --out runs/td3 --export controllers/td3_policy.pt $(if $(RESUME),--resume,--force) \
+		$(if $(TRAIN_STEPS),--steps $(TRAIN_STEPS))
 
 # Tests and benchmarks also use Ray (sweep backend) and Stable-Baselines3 (throughput reference): install once.
 $(VENV)/.extras: $(STAMP)
