@@ -1,6 +1,6 @@
 """The package's TD3Agent and Stable-Baselines3's TD3 (as SB3TD3Agent configures it) make the same updates.
 
-Why: the study found SB3's best checkpoints slightly better than TD3Agent's on 4 of 4 seeds. A code reading found
+Why: the study found SB3's best checkpoints slightly better than TD3Agent's on 4 of its 5 seeds. A code reading found
 the two learners mathematically identical (initialisation law, Adam's betas / eps, critic loss = sum of the two
 mean squared TD errors, target smoothing N(0, target_noise) clipped to +-noise_clip in the normalised [-1, 1]
 action space, the global policy-delay counter, Polyak averaging, uniform replay with replacement, update_every
