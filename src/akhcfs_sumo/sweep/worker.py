@@ -96,20 +96,26 @@ def init_worker(settings: WorkerSettings) -> None:
     _WORKER["init"] = True
 
 
-def _note_inflight(settings: WorkerSettings | None, key: str) -> None:
-    """Note the key this worker is about to run (best effort; only where the folder exists)."""
-    if settings is None or not settings.inflight_dir:
-        return
-    d = Path(settings.inflight_dir)
-    if not d.is_dir():
-        return
-    p = d / str(os.getpid())
-    tmp = d / f".{os.getpid()}.tmp"
+@contextlib.contextmanager
+def _inflight(settings: WorkerSettings | None, key: str) -> Iterator[None]:
+    """Note the key(s) this worker runs while the block runs, then remove the note (best effort, where the folder is).
+
+    An idle worker must have no note: the parent stops workers whose note has gone stale, and a worker stopped
+    while it waits on the task queue (holding the queue's read lock) would leave the pool unable to hand out a task
+    or to terminate.
+    """
+    d = Path(settings.inflight_dir) if settings is not None and settings.inflight_dir else None
+    if d is not None and d.is_dir():
+        p, tmp = d / str(os.getpid()), d / f".{os.getpid()}.tmp"
+        with contextlib.suppress(OSError):
+            tmp.write_text(key)
+            os.replace(tmp, p)
     try:
-        tmp.write_text(key)
-        os.replace(tmp, p)
-    except OSError:
-        pass
+        yield
+    finally:
+        if d is not None:
+            with contextlib.suppress(OSError):
+                (d / str(os.getpid())).unlink()
 
 
 def _touch_inflight(settings: WorkerSettings | None) -> None:
@@ -118,19 +124,6 @@ def _touch_inflight(settings: WorkerSettings | None) -> None:
         return
     with contextlib.suppress(OSError):
         os.utime(Path(settings.inflight_dir) / str(os.getpid()))
-
-
-def _clear_inflight(settings: WorkerSettings | None) -> None:
-    """Remove this worker's in-flight note: its chunk is done and it goes back to the pool's queue.
-
-    An idle worker must have no note: the parent stops workers whose note has gone stale, and a worker stopped
-    while it waits on the task queue (holding the queue's read lock) would leave the pool unable to hand out a task
-    or to terminate.
-    """
-    if settings is None or not settings.inflight_dir:
-        return
-    with contextlib.suppress(OSError):
-        (Path(settings.inflight_dir) / str(os.getpid())).unlink()
 
 
 def _rss_mb() -> tuple[float, float]:
@@ -344,8 +337,7 @@ def execute_chunk(tasks: list[Task]) -> list[dict[str, Any]]:
         init_worker(settings or WorkerSettings(ignore_sigint=False))
         settings = _WORKER.get("settings")
     slots = settings.batch_slots if settings is not None else DEFAULT_SLOTS
-    _note_inflight(settings, "\n".join(t.key for t in tasks))
-    try:
+    with _inflight(settings, "\n".join(t.key for t in tasks)):
         if slots > 1 and len(tasks) > 1 and all(batchable(t) for t in tasks):
             return list(_run_batch(tasks, slots, catch=True))
         out = []
@@ -353,8 +345,6 @@ def execute_chunk(tasks: list[Task]) -> list[dict[str, Any]]:
             out.append(_run(t, catch=True))
             _touch_inflight(settings)
         return out
-    finally:
-        _clear_inflight(settings)
 
 
 def run_chunk_in_process(tasks: list[Task], slots: int = DEFAULT_SLOTS) -> Iterator[dict[str, Any]]:
@@ -376,11 +366,8 @@ def execute_task(task: Task) -> dict[str, Any]:
     if not _WORKER["init"]:  # called in-process (not as a pool worker): leave Ctrl-C alone
         init_worker(settings or WorkerSettings(ignore_sigint=False))
         settings = _WORKER.get("settings")
-    _note_inflight(settings, task.key)
-    try:
+    with _inflight(settings, task.key):
         return _run(task, catch=True)
-    finally:
-        _clear_inflight(settings)
 
 
 def run_in_process(task: Task) -> dict[str, Any]:
