@@ -15,7 +15,7 @@ akhcfs:
   mcts_random: 0.1            # Pseudo-code 4 line 5
   mcts_reward: full           # full | jerk (R23)
   mcts_depth: M               # N | M (R21): M, selected on held-back train events (docs/akhcfs_selection.md)
-  mcts_kernel: decided        # decided | lazy | reference | fast_tanh (paper_readings.md, MCTS kernels)
+  mcts_kernel: decided        # decided | lazy | reference | fast_tanh | decided_fast_tanh (paper_readings.md, MCTS kernels)
   trace_decisions: false
 # The lookahead's head prediction is `sim.head_prediction` (experiments/default.yaml): constant_speed (R5) |
 # constant_accel (the head's acceleration held, by V2V) | oracle (reads the recording: ablation only).

@@ -3,8 +3,8 @@
 ``mcts_search_lazy`` must return what ``mcts_search`` (Pseudo-code 4 as written) returns, the chosen R index
 and every root visit count, on every decision: on platoon states recorded from real runs (the shipped test
 events, the model backend, as ``bench_akhcfs_latency`` records them), at depth N and depth M, and on synthetic
-states under other search settings. ``fast_tanh`` (an approximate tanh below the root) is held to the same
-comparison, and its tanh to a measured error bound.
+states under other search settings. ``fast_tanh`` (an approximate tanh below the root) and ``decided_fast_tanh``
+(that tanh and the ``decided`` stop) are held to the same comparison, and the tanh to a measured error bound.
 """
 
 from __future__ import annotations
@@ -75,9 +75,10 @@ def compare_kernels(decisions: Sequence[Decision], depth: str) -> dict[str, int]
     Returns the number of decisions, of those that ran the search (N > 0), and of identical ones per kernel.
     """
     cfg = Config()
-    kernels = ("reference", "lazy", "fast_tanh", "decided")
+    kernels = ("reference", "lazy", "fast_tanh", "decided", "decided_fast_tanh")
     ctl: dict[str, Any] = {k: make_controller("akhcfs", cfg, mcts_depth=depth, mcts_kernel=k) for k in kernels}
-    counts = {"decisions": 0, "searched": 0, "lazy": 0, "fast_tanh": 0, "decided": 0, "decided_stopped": 0}
+    counts = {"decisions": 0, "searched": 0, "lazy": 0, "fast_tanh": 0, "decided": 0, "decided_stopped": 0,
+              "decided_fast_tanh": 0}
     for s, ego in decisions:
         ref = ctl["reference"].decide(s, ego)
         ref_visits = ctl["reference"]._ws.root_visits.copy()
@@ -88,9 +89,9 @@ def compare_kernels(decisions: Sequence[Decision], depth: str) -> dict[str, int]
             out = ctl[k].decide(s, ego)
             same = np.array_equal(out, ref, equal_nan=True)
             visits = ctl[k]._ws.root_visits
-            if searched and k == "decided":  # stopped early: fewer visits, none above the reference's
+            if searched and k.startswith("decided"):  # stopped early: fewer visits, none above the reference's
                 stopped = visits.sum() < ref_visits.sum()
-                counts["decided_stopped"] += int(stopped)
+                counts["decided_stopped"] += int(stopped and k == "decided")
                 same = same and bool(np.all(visits <= ref_visits)) and (stopped or np.array_equal(visits, ref_visits))
             elif searched:
                 same = same and np.array_equal(visits, ref_visits)
@@ -110,6 +111,7 @@ def test_kernels_match_the_reference_on_recorded_states(first_steps, depth):
     assert c["lazy"] == c["decisions"], c
     assert c["fast_tanh"] == c["decisions"], c
     assert c["decided"] == c["decisions"] and c["decided_stopped"] > c["searched"] // 2, c
+    assert c["decided_fast_tanh"] == c["decisions"], c
 
 
 @pytest.mark.slow
@@ -122,6 +124,7 @@ def test_kernels_match_the_reference_on_thousands_of_decisions(depth):
     assert c["lazy"] == c["decisions"], c
     assert c["fast_tanh"] == c["decisions"], c
     assert c["decided"] == c["decisions"], c
+    assert c["decided_fast_tanh"] == c["decisions"], c
 
 
 def synthetic_states(n: int, seed: int) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Any]]:
@@ -165,16 +168,19 @@ def test_lazy_search_matches_the_reference_under_other_settings(setting):
         p_n = kalman_pn(1 + k % 10, 0.01, 0.01, 1.0, False)
         seed = mix_seed(k, depth)
         sp = SearchParams(np.array(r_actions), iterations, c0, c_decay, p_random, 0.99, jerk_only)
-        visits = [np.zeros(len(r_actions)) for _ in range(4)]
+        visits = [np.zeros(len(r_actions)) for _ in range(5)]
         args = (x[4], v[4], a[4], pred, depth, p_n)
         best = [ref(*args, sp, seed, net, actor_workspace(net), lp, visits[0]),
                 lazy(*args, sp, seed, net, actor_workspace(net), lp, visits[1]),
                 lazy(*args, sp._replace(fast_tanh=True), seed, net, actor_workspace(net), lp, visits[2]),
-                lazy(*args, sp._replace(stop_decided=True), seed, net, actor_workspace(net), lp, visits[3])]
+                lazy(*args, sp._replace(stop_decided=True), seed, net, actor_workspace(net), lp, visits[3]),
+                lazy(*args, sp._replace(fast_tanh=True, stop_decided=True), seed, net, actor_workspace(net), lp,
+                     visits[4])]
         assert best[1] == best[0], (setting, k)
         np.testing.assert_array_equal(visits[1], visits[0])
         assert best[3] == best[0] and np.all(visits[3] <= visits[0]), (setting, k)  # the stop keeps the choice
-        n_fast_same += int(best[2] == best[0] and np.array_equal(visits[2], visits[0]))
+        n_fast_same += int(best[2] == best[0] and np.array_equal(visits[2], visits[0])
+                           and best[4] == best[0] and bool(np.all(visits[4] <= visits[0])))
         n += 1
     assert n_fast_same == n, (setting, n_fast_same, n)
 

@@ -167,11 +167,12 @@ class AKHCFSConfig:
     """node reward: the full Eq. (15) or only the comfort term built on the jerk of Eq. (10); R23"""
     mcts_depth: Literal["N", "M"] = "M"
     """a node is terminal at the Nth predicted step (Pseudo-code 4 'Get state, N') or at the Mth; R21"""
-    mcts_kernel: Literal["lazy", "decided", "reference", "fast_tanh"] = "decided"
+    mcts_kernel: Literal["lazy", "decided", "reference", "fast_tanh", "decided_fast_tanh"] = "decided"
     """how the search runs: ``lazy`` (the reference's result and root visit counts bit for bit, less work),
     ``decided`` (lazy, stopping once the remaining iterations cannot change the chosen R: the same choice, so
     the same runs), ``reference`` (Pseudo-code 4 as written), ``fast_tanh`` (lazy, the actor below the root with
-    an approximate tanh: results identical as far as tested); see "MCTS kernels" in docs/paper_readings.md"""
+    an approximate tanh: results identical as far as tested), ``decided_fast_tanh`` (both: the stop of ``decided``
+    and the tanh of ``fast_tanh``); see "MCTS kernels" in docs/paper_readings.md"""
     trace_decisions: bool = False
     """record N, P_N, R, H, a_TD3, a_CACC and the command of every decision (RunResult.extras['decisions'])"""
 

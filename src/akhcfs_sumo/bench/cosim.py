@@ -149,32 +149,53 @@ def bench_controllers(n_events: int = 6, controllers: tuple[str, ...] = ("cacc",
     return out
 
 
-def bench_akhcfs_latency(n_events: int = 4, scenario: str = "HAAA") -> dict[str, Any]:
+LATENCY_SETTINGS: tuple[tuple[str, str, str], ...] = (
+    ("depth_N", "N", "decided"),
+    ("depth_M_default", "M", "decided"),
+    ("depth_M_decided_fast_tanh", "M", "decided_fast_tanh"),
+)
+"""the decision-latency benchmark's rows: label, ``akhcfs.mcts_depth``, ``akhcfs.mcts_kernel``"""
+
+
+def bench_akhcfs_latency(n_events: int = 4, scenario: str = "HAAA", timings: int = 3) -> dict[str, Any]:
     """AK-HCFS decision latency (full 1000-iteration search) on states of real runs, one core: p50 / p99.
 
-    Decisions are timed one by one on recorded platoon states of ``scenario`` runs: all decisions, those that
-    ran the MCTS (N > 0), at ``mcts_depth: N`` and at the default ``mcts_depth: M`` (every search up to 10 levels deep).
+    Decisions are timed one by one on recorded platoon states of ``scenario`` runs (each the fastest of
+    ``timings`` timings, all settings interleaved decision by decision so that a load change on the machine hits
+    them alike): all decisions, those that ran the MCTS (N > 0), for each row of :data:`LATENCY_SETTINGS`. A row
+    with another kernel than the default's at its depth also counts the decisions whose record (command, N,
+    P_N, R, H) equals that of the default kernel (``same_as_default``).
     """
     cfg = Config()
     events = shipped_test_events(n_events)
-    out: dict[str, Any] = {"scenario": scenario, "events": len(events), "iterations": 1000}
-    for depth in ("N", "M"):
-        ak: Any = make_controller("akhcfs", cfg, mcts_depth=depth)  # an AK-HCFS controller: decide() -> [a, N, ...]
-        lat, ns = [], []
-        for ev in events:
-            res = run_event(ev, scenario, ak, cfg, backend=make_backend("model", cfg))
-            tr = res.trace
-            for k in range(res.steps):
-                s = PlatoonState(k, list(tr.x[k]), list(tr.v[k]), list(tr.a[k]), tr.is_av, tr.length, tr.dt)
-                for i in (j for j, f in enumerate(tr.is_av) if f):
-                    t0 = time.perf_counter()
-                    o = ak.decide(s, i)
-                    lat.append(time.perf_counter() - t0)
-                    ns.append(o[1])
-        la, na = np.array(lat) * 1e3, np.array(ns)
+    out: dict[str, Any] = {"scenario": scenario, "events": len(events), "iterations": 1000, "timings": timings}
+    recorder: Any = make_controller("akhcfs", cfg)
+    states: list[tuple[PlatoonState, int]] = []
+    for ev in events:
+        res = run_event(ev, scenario, recorder, cfg, backend=make_backend("model", cfg))
+        tr = res.trace
+        for k in range(res.steps):
+            s = PlatoonState(k, list(tr.x[k]), list(tr.v[k]), list(tr.a[k]), tr.is_av, tr.length, tr.dt)
+            states.extend((s, i) for i, f in enumerate(tr.is_av) if f)
+    ctls: list[Any] = [make_controller("akhcfs", cfg, mcts_depth=depth, mcts_kernel=kernel)
+                       for _, depth, kernel in LATENCY_SETTINGS]  # AK-HCFS controllers: decide() -> [a, N, ...]
+    best = np.full((len(ctls), len(states)), np.inf)
+    records = np.zeros((len(ctls), len(states), 7))
+    for c in ctls:
+        c.decide(*states[0])  # compile outside the timings
+    for rep in range(timings):
+        for n, (s, i) in enumerate(states):
+            for j, c in enumerate(ctls):
+                t0 = time.perf_counter()
+                o = c.decide(s, i)
+                best[j, n] = min(best[j, n], time.perf_counter() - t0)
+                if rep == 0:
+                    records[j, n] = o
+    for j, (key, depth, kernel) in enumerate(LATENCY_SETTINGS):
+        la, na = best[j] * 1e3, records[j, :, 1]
         m = na > 0
-        key = "depth_N" if depth == "N" else "depth_M_default"
         out[key] = {
+            "depth": depth, "kernel": kernel,
             "decisions": len(la), "mcts_share": round(float(m.mean()), 3),
             "p50_ms": round(float(np.percentile(la, 50)), 4), "p99_ms": round(float(np.percentile(la, 99)), 4),
             "max_ms": round(float(la.max()), 4),
@@ -182,5 +203,10 @@ def bench_akhcfs_latency(n_events: int = 4, scenario: str = "HAAA") -> dict[str,
             "mcts_p99_ms": round(float(np.percentile(la[m], 99)), 4) if m.any() else None,
             "N_histogram": np.bincount(na.astype(int), minlength=11).tolist(),
         }
-    out["target_p99_ms"] = 2.0
+        ref = next((r for r, (_, d, k) in enumerate(LATENCY_SETTINGS) if d == depth and k == "decided"), j)
+        if ref != j:
+            same = np.all((records[j, :, :5] == records[ref, :, :5])
+                          | (np.isnan(records[j, :, :5]) & np.isnan(records[ref, :, :5])), axis=1)
+            out[key]["same_as_default"] = int(same.sum())
+    out["target_p99_ms"] = 0.4
     return out

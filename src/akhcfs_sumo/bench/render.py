@@ -63,17 +63,21 @@ def _controllers(c: dict[str, Any]) -> list[str]:
 def _latency(a: dict[str, Any]) -> list[str]:
     lines = [f"## AK-HCFS decision latency (full {a['iterations']}-iteration MCTS, one core, "
              f"{a['scenario']}, {a['events']} test events)", "",
-             "| setting | decisions | share with MCTS | p50 [ms] | p99 [ms] | max [ms] | MCTS-only p50 | "
-             "MCTS-only p99 |", "|---|---|---|---|---|---|---|---|"]
-    for k in ("depth_N", "depth_M_default"):
-        if k in a:
-            r = a[k]
-            lines.append(f"| {k} | {r['decisions']} | {r['mcts_share']} | {r['p50_ms']} | {r['p99_ms']} | "
-                         f"{r['max_ms']} | {r['mcts_p50_ms']} | {r['mcts_p99_ms']} |")
+             f"Each decision timed {a.get('timings', 1)} times, the fastest kept; the settings interleaved decision "
+             "by decision. `same as default`: decisions whose record (command, N, P_N, R, H) equals the default "
+             "kernel's at that depth.", "",
+             "| setting | depth | kernel | decisions | share with MCTS | p50 [ms] | p99 [ms] | max [ms] | "
+             "MCTS-only p50 | MCTS-only p99 | same as default |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for k, r in a.items():
+        if isinstance(r, dict) and "p99_ms" in r:
+            same = f"{r['same_as_default']} of {r['decisions']}" if "same_as_default" in r else ""
+            lines.append(f"| {k} | {r.get('depth', '')} | {r.get('kernel', '')} | {r['decisions']} | "
+                         f"{r['mcts_share']} | {r['p50_ms']} | {r['p99_ms']} | {r['max_ms']} | {r['mcts_p50_ms']} | "
+                         f"{r['mcts_p99_ms']} | {same} |")
     hist = ""
     if "depth_N" in a:
         hist = f" N histogram (depth N): {a['depth_N']['N_histogram']} (N = 0: TD3 alone, no search)."
-    return [*lines, "", f"Target p99 <= {a['target_p99_ms']} ms.{hist}"]
+    return [*lines, "", f"Target p99 <= {a['target_p99_ms']} ms at depth M.{hist}"]
 
 
 def _td3(t: dict[str, Any]) -> list[str]:

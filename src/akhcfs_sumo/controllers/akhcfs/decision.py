@@ -61,8 +61,9 @@ class DecisionParams(NamedTuple):
 def decision_params(p: AKHCFSConfig) -> DecisionParams:
     """The decision record of an AK-HCFS configuration."""
     search = SearchParams(np.asarray(p.r_actions, dtype=np.float64), p.mcts_iterations, p.mcts_c, p.mcts_c_decay,
-                          p.mcts_random, p.gamma, p.mcts_reward == "jerk", p.mcts_kernel == "fast_tanh",
-                          p.r_scale == "p_n", p.mcts_kernel == "decided")
+                          p.mcts_random, p.gamma, p.mcts_reward == "jerk",
+                          p.mcts_kernel in ("fast_tanh", "decided_fast_tanh"), p.r_scale == "p_n",
+                          p.mcts_kernel in ("decided", "decided_fast_tanh"))
     return DecisionParams(p.gamma, p.q_measure, p.r_measure, p.a1, p.kalman_iterations == "loop_literal",
                           p.mcts_depth == "M", p.mcts_kernel == "reference", search)
 
