@@ -61,9 +61,11 @@ if [ -z "$DRY" ]; then
   "${AK[@]}" sites  # sites.md: I-80 and US-101 side by side
 fi
 
-# 4. AK-HCFS's readings chosen on held-back train events, and the ablation (experiments/*.py).
+# 4. AK-HCFS's readings chosen on held-back train events, the ablation, and the N / H histograms across the
+#    study's spectrum and the shipped policy (experiments/*.py).
 if [ -z "$DRY" ]; then
-  step "akhcfs_selection, akhcfs_ablation"
+  step "akhcfs_selection, akhcfs_ablation, akhcfs_decisions"
   "$PY" experiments/akhcfs_selection.py --stress
   "$PY" experiments/akhcfs_ablation.py
+  "$PY" experiments/akhcfs_decisions.py
 fi
