@@ -152,3 +152,46 @@ def test_a_job_that_cannot_start_is_reported_and_the_batch_goes_on(cfg: Config):
         list(run_batch(jobs, lambda j: make_controller("cacc", cfg), cfg, slots=2))
     with pytest.raises(ConfigError, match="batch slots"):
         list(run_batch(jobs, lambda j: make_controller("cacc", cfg), cfg, slots=65))
+
+
+def test_only_the_humans_are_read_back_and_a_speed_sumo_would_change_reads_all(cfg: Config, monkeypatch):
+    """Scripted vehicles (head, AVs) are computed as SUMO moves them; a set speed above v_max reads everyone.
+
+    Counts the position reads: at a platoon's insertion every vehicle, then per step the humans only. With
+    ``v_max`` forced to 0 every step has a set speed SUMO would not take as it is, so every vehicle is read, and
+    the runs are still the alone runs bit for bit.
+    """
+    import akhcfs_sumo.sim.batch as batch_mod
+
+    jobs = [Job(e, sc, 0, 60) for e in test_events(1) for sc in ("HAAA", "AHAH", "AAAA", "HHHA")]
+    make = lambda j: make_controller("cacc", cfg)  # noqa: E731
+    counts: dict[str, int] = {}
+    init = batch_mod._Roads.__init__
+
+    def counting_init(self: Any, *args: Any, **kwargs: Any) -> None:
+        init(self, *args, **kwargs)
+        pos = self.pos
+
+        def counted(vid: str) -> float:
+            counts["pos"] = counts.get("pos", 0) + 1
+            return float(pos(vid))
+
+        self.pos = counted
+        if counts.get("force_read_all"):
+            self.v_max = 0.0
+
+    monkeypatch.setattr(batch_mod._Roads, "__init__", counting_init)
+    for force in (False, True):
+        counts.clear()
+        counts["force_read_all"] = int(force)
+        got = list(run_batch(jobs, make, cfg, slots=4))
+        steps = {j.scenario: r.steps for j, r in got}
+        humans = sum(steps[sc] * sc.count("H") for sc in steps)
+        everyone = sum(steps[sc] * (1 + len(sc)) for sc in steps)
+        inserted = sum(1 + len(sc) for sc in steps)
+        assert counts["pos"] == inserted + (everyone if force else humans), (force, counts, steps)
+        backend = make_backend("sumo", cfg)
+        for j, r in got:
+            assert not same_result(run_event(j.event, j.scenario, make(j), cfg, backend=backend, seed=j.seed,
+                                             max_steps=j.max_steps), r), (force, j.scenario)
+        backend.close()

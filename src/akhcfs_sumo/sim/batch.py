@@ -10,7 +10,10 @@ bit for bit, as :func:`~akhcfs_sumo.sim.run.run_event` gives alone (``tests/test
 
 State is read with one libsumo call per vehicle and value: measured here, libsumo's subscriptions
 (``getAllSubscriptionResults``) and lane context subscriptions cost more per value than the direct getters,
-because they build Python dictionaries (benchmarks/RESULTS.md).
+because they build Python dictionaries (benchmarks/RESULTS.md). Only the humans' positions and speeds are read:
+a scripted vehicle (the head, an AV: speed mode 0) moves exactly as set, so its new state is computed as SUMO
+computes it (:func:`~akhcfs_sumo.sim.batch_state.finish_step`); a step whose set speeds leave ``[0, v_max]``
+(where SUMO would not take them as they are) reads every vehicle. Fuel and CO2 are read for every vehicle.
 """
 
 from __future__ import annotations
@@ -87,6 +90,9 @@ class _Roads:
         self.fuel, self.co2 = lib.vehicle.getFuelConsumption, lib.vehicle.getCO2Emission
         self._step = lib.simulationStep
         self.ncol = lib.simulation.getCollidingVehiclesNumber
+        # the highest speed SUMO takes as set from a scripted vehicle: its type's and the road's limits
+        self.v_max = min([lib.vehicletype.getMaxSpeed(t) for t in ("leader", "av")]
+                         + [lib.lane.getMaxSpeed(f"road{r}_0") for r in range(MAX_SLOTS)])
         try:  # the SWIG functions themselves: one Python frame less per call
             from libsumo import _libsumo as raw
 
@@ -222,7 +228,7 @@ def run_batch(jobs: Iterable[Job], make: Callable[[Job], Controller], cfg: Confi
 
     for b in range(slots):
         fill(b)
-    layout: tuple[list[str], np.ndarray, np.ndarray, list[str]] | None = None
+    layout: tuple[list[str], np.ndarray, np.ndarray, list[str], list[str]] | None = None
     while any(h is not None for h in held):
         done: list[tuple[int, int, str]] = []  # (slot, follower or 0, collision source or "")
         if layout is None:  # slots changed: runs with nothing to step (max_steps 0) end at once
@@ -233,18 +239,22 @@ def run_batch(jobs: Iterable[Job], make: Callable[[Job], Controller], cfg: Confi
             prepare(s, lag)
             if layout is None:
                 layout = _layout(s, held)
-            set_ids, set_b, set_i, read_ids = layout
-            deque(map(roads.setspeed, set_ids, s.v_next[set_b, set_i].tolist()), maxlen=0)
+            set_ids, set_b, set_i, read_ids, human_ids = layout
+            v_set = s.v_next[set_b, set_i]
+            deque(map(roads.setspeed, set_ids, v_set.tolist()), maxlen=0)
             roads.advance()
+            humans_only = bool(np.all((v_set >= 0.0) & (v_set <= roads.v_max)))  # as set: computed, not read
+            pv_ids = human_ids if humans_only else read_ids
+            n_read = len(pv_ids)
+            xr = np.fromiter(map(roads.pos, pv_ids), np.float64, n_read)
+            vr = np.fromiter(map(roads.spd, pv_ids), np.float64, n_read)
             n_read = len(read_ids)
-            xr = np.fromiter(map(roads.pos, read_ids), np.float64, n_read)
-            vr = np.fromiter(map(roads.spd, read_ids), np.float64, n_read)
             if emissions:
                 fr = np.fromiter(map(roads.fuel, read_ids), np.float64, n_read)
                 cr = np.fromiter(map(roads.co2, read_ids), np.float64, n_read)
             else:
                 fr = cr = empty
-            n_done = finish(s, xr, vr, fr, cr, emissions, dt, length, gap_min)
+            n_done = finish(s, xr, vr, fr, cr, emissions, dt, length, gap_min, humans_only)
             sumo_hit: dict[int, int | None] = {}
             if roads.ncol() > 0:
                 for collider, victim in roads.collisions():
@@ -275,16 +285,18 @@ def run_batch(jobs: Iterable[Job], make: Callable[[Job], Controller], cfg: Confi
             layout = None
 
 
-def _layout(s: BatchArrays, held: list[_Slot | None]) -> tuple[list[str], np.ndarray, np.ndarray, list[str]]:
+def _layout(s: BatchArrays, held: list[_Slot | None]
+            ) -> tuple[list[str], np.ndarray, np.ndarray, list[str], list[str]]:
     """The flat order of one step's libsumo calls over the active slots.
 
-    The vehicles whose speed is set (the head and the AVs: ids, slot and vehicle indices into ``s.v_next``) and
-    the vehicles read back (all of them, in the order :func:`~akhcfs_sumo.sim.batch_state.finish_step` reads them).
+    The vehicles whose speed is set (the head and the AVs: ids, slot and vehicle indices into ``s.v_next``), all
+    vehicles and the humans alone, each in the order :func:`~akhcfs_sumo.sim.batch_state.finish_step` reads them.
     """
     set_ids: list[str] = []
     set_b: list[int] = []
     set_i: list[int] = []
     read_ids: list[str] = []
+    human_ids: list[str] = []
     for b in np.flatnonzero(s.active).tolist():
         h = held[b]
         assert h is not None
@@ -293,8 +305,10 @@ def _layout(s: BatchArrays, held: list[_Slot | None]) -> tuple[list[str], np.nda
                 set_ids.append(vid)
                 set_b.append(b)
                 set_i.append(i)
+            else:
+                human_ids.append(vid)
         read_ids.extend(h.sumo_ids)
-    return set_ids, np.array(set_b, dtype=np.int64), np.array(set_i, dtype=np.int64), read_ids
+    return set_ids, np.array(set_b, dtype=np.int64), np.array(set_i, dtype=np.int64), read_ids, human_ids
 
 
 def _result(s: BatchArrays, b: int, h: _Slot, follower: int, source: str, roads: _Roads, decider: BatchDecider,

@@ -113,27 +113,40 @@ def prepare_step(s: BatchArrays, lag: LagParams) -> None:
 
 @formula
 def finish_step(s: BatchArrays, xr: Any, vr: Any, fr: Any, cr: Any, emissions: bool, dt: float, length: float,
-                gap_min: float) -> int:
+                gap_min: float, humans_only: bool) -> int:
     """After SUMO's step: SUMO's positions ``xr`` and speeds ``vr`` (active slots' vehicles in order) written back.
 
     As the SUMO backend's read-back and :meth:`~akhcfs_sumo.sim.run.PlatoonRun.step`: the head's and the humans'
     performed accelerations are ``(v_{k+1} - v_k) / dt``, the AVs' their new lag states; fuel and CO2 (``fr``,
-    ``cr``, mg/s over the step) accumulate; the step's trace row is written; ``gap_hit[b]`` is the first follower
-    whose bumper gap is at or below ``gap_min`` (0 if none). Returns how many active slots have a contact or reached
-    their last step.
+    ``cr``, mg/s over the step, every vehicle) accumulate; the step's trace row is written; ``gap_hit[b]`` is the
+    first follower whose bumper gap is at or below ``gap_min`` (0 if none). Returns how many active slots have a
+    contact or reached their last step.
+
+    With ``humans_only``, ``xr`` and ``vr`` hold the humans' values only, and a scripted vehicle (the head, an AV)
+    takes what SUMO does with a speed set under speed mode 0 (SUMO 1.28, measured: the next speed is exactly the one
+    set, the position advances by it times dt, Euler): ``v = v_next``, ``x = x + v_next * dt``, the same
+    operations as SUMO's ``updateState`` (the caller reads everything when a set speed is outside ``[0, v_max]``,
+    where SUMO would change it; ``tests/test_batch.py`` checks the bits against runs read back from SUMO).
     """
     j = 0
+    jh = 0
     n_done = 0
     for b in range(s.active.shape[0]):
         if not s.active[b]:
             continue
         n = s.n_veh[b]
         for i in range(n):
-            vn = vr[j + i]
+            if humans_only and (i == 0 or s.is_av[b, i]):
+                vn = s.v_next[b, i]
+                xn = s.x[b, i] + vn * dt  # SUMO's updateState: myPos += SPEED2DIST(vNext)
+            else:
+                h = jh if humans_only else j + i
+                vn, xn = vr[h], xr[h]
+                jh += 1
             if not s.is_av[b, i]:
                 s.a[b, i] = (vn - s.v[b, i]) / dt
             s.v[b, i] = vn
-            s.x[b, i] = xr[j + i]
+            s.x[b, i] = xn
         if emissions:
             for i in range(n):
                 s.fuel[b, i] += fr[j + i] * dt
