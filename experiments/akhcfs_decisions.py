@@ -142,11 +142,15 @@ def table(counts: dict[str, dict[str, Any]]) -> pd.DataFrame:
         n, h = np.asarray(c["N"]), np.asarray(c["H"])
         tot, searched = int(n.sum()), int(h.sum())
         lo_half = int(h[: H_EDGES.index(0.5)].sum())
-        hi = int(h[H_EDGES.index(0.99):].sum())
+        mid = int(h[H_EDGES.index(0.5): H_EDGES.index(0.9)].sum())
+        hi = int(h[H_EDGES.index(0.9):].sum())
+        top = int(h[H_EDGES.index(0.99):].sum())
         rows.append({"policy": name, "runs": c["runs"], "runs_with_collision": c["collisions"], "decisions": tot,
                      "share_N0": n[0] / tot, "share_N1": n[1] / tot, "share_N2plus": n[2:].sum() / tot,
                      "share_searched_H_below_0.5": lo_half / searched if searched else np.nan,
-                     "share_searched_H_0.99_or_more": hi / searched if searched else np.nan,
+                     "share_searched_H_0.5_to_0.9": mid / searched if searched else np.nan,
+                     "share_searched_H_0.9_or_more": hi / searched if searched else np.nan,
+                     "share_searched_H_0.99_or_more": top / searched if searched else np.nan,
                      **{f"N{i}": int(v) for i, v in enumerate(n)},
                      **{f"H[{H_EDGES[i]},{H_EDGES[i + 1]}{']' if i == len(h) - 1 else ')'}": int(v)
                         for i, v in enumerate(h)}})
@@ -186,13 +190,14 @@ def render(tab: pd.DataFrame, info: dict[str, Any]) -> str:
              f"{info['finished']}. AK-HCFS as shipped (depth {info['mcts_depth']}, R set {info['r_actions']}, "
              f"horizon M = {info['horizon']}) on the first {len(info['events'])} test events x 15 four-follower "
              f"scenarios per policy, decision traces on. N = 0: no t <= M with R_CACC(t) > R_TD3(t), TD3 alone "
-             "(Eq. 17's else branch). H over the searched decisions (N > 0).", "",
-             "| policy | runs | runs with a collision | decisions | N = 0 | N = 1 | N >= 2 | H < 0.5 | H >= 0.99 |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "(Eq. 17's else branch, H = 0). The H columns are shares of the searched decisions (N > 0).", "",
+             "| policy | runs | runs with a collision | decisions | N = 0 | N = 1 | N >= 2 | H < 0.5 | "
+             "0.5 <= H < 0.9 | H >= 0.9 | H >= 0.99 |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for d in tab.to_dict("records"):
         lines.append(f"| {d['policy']} | {d['runs']} | {d['runs_with_collision']} | {d['decisions']} | "
                      f"{pct(d['share_N0'])} | {pct(d['share_N1'])} | {pct(d['share_N2plus'])} | "
-                     f"{pct(d['share_searched_H_below_0.5'])} | {pct(d['share_searched_H_0.99_or_more'])} |")
+                     f"{pct(d['share_searched_H_below_0.5'])} | {pct(d['share_searched_H_0.5_to_0.9'])} | "
+                     f"{pct(d['share_searched_H_0.9_or_more'])} | {pct(d['share_searched_H_0.99_or_more'])} |")
     n_cols = [c for c in tab.columns if c.startswith("N") and c[1:].isdigit()]
     h_cols = [c for c in tab.columns if c.startswith("H[")]
     for title, cols in (("N histogram (decisions)", n_cols), ("H histogram (searched decisions)", h_cols)):
