@@ -119,10 +119,11 @@ def _sweep(w: dict[str, Any]) -> list[str]:
         else:
             lines += ["| controller | runs | runs/min | runs/min per busy core | sim-steps/s per core |",
                       "|---|---|---|---|---|"]
-        for c in ("cacc", "td3", "hcfs", "akhcfs", "akhcfs_depth_N"):
-            if c in t and "runs" in t[c]:
-                r = t[c]
+        for c, r in t.items():
+            if isinstance(r, dict) and "runs" in r:
                 if batched and "unbatched" in r:
+                    if r.get("options_unbatched", r.get("options")) != r.get("options"):
+                        c = f"{c} (alone: {_opts(r['options_unbatched'])}; batched: {_opts(r['options'])})"
                     lines.append(f"| {c} | {r['runs']} | {r['unbatched']['steps_per_s_per_core']:,} | "
                                  f"{r['steps_per_s_per_core']:,} | {r['batched_over_unbatched']} | "
                                  f"{r['runs_per_min']:,} |")
@@ -133,10 +134,12 @@ def _sweep(w: dict[str, Any]) -> list[str]:
         e = w["parallel_efficiency"]
         lines += ["", f"Parallel efficiency ({e['controller']}, {e['runs']} runs): T1 = {e['t1_s']} s, T2 = "
                       f"{e['t2_s']} s, efficiency T1 / (2 T2) = {e['efficiency']} (target >= 0.85)."]
-    if "projection" in w:
-        pj = w["projection"]
+    for key, what in (("projection", ""), ("projection_fastest", ", AK-HCFS with `mcts_kernel: decided_fast_tanh`")):
+        if key not in w:
+            continue
+        pj = w[key]
         lines += ["", f"Projected paper-scale evaluation ({pj['steps_per_controller']:,} steps per controller, "
-                      f"{pj['workers']} workers at the measured efficiency): "
+                      f"{pj['workers']} workers at the measured efficiency{what}): "
                   + ", ".join(f"{k} {v} h" for k, v in pj["per_controller_h"].items())
                   + f"; all four {pj['total_h']} h = {round(60 * pj['total_h'], 1)} min ({pj['core_h']} core-h); "
                   f"TD3 + HCFS + AK-HCFS "
@@ -144,6 +147,11 @@ def _sweep(w: dict[str, Any]) -> list[str]:
     if "memory" in w and w["memory"].get("at"):
         lines += ["", _memory(w["memory"])]
     return lines
+
+
+def _opts(o: dict[str, Any]) -> str:
+    """Controller options as ``key=value`` (``defaults`` if none)."""
+    return ", ".join(f"{k}={v}" for k, v in o.items()) or "defaults"
 
 
 def render_markdown(res: dict[str, Any]) -> str:

@@ -60,11 +60,15 @@ def _timed_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: S
     return {"wall_s": wall, "timings": tim, "summary": df.attrs["summary"]}
 
 
-THROUGHPUT_CASES: dict[str, tuple[str, dict[str, Any]]] = {
-    "cacc": ("cacc", {}), "td3": ("td3", {}), "hcfs": ("hcfs", {}), "akhcfs": ("akhcfs", {}),
-    "akhcfs_depth_N": ("akhcfs", {"mcts_depth": "N"}),
+THROUGHPUT_CASES: dict[str, tuple[str, dict[str, Any], dict[str, Any] | None]] = {
+    "cacc": ("cacc", {}, None), "td3": ("td3", {}, None), "hcfs": ("hcfs", {}, None), "akhcfs": ("akhcfs", {}, None),
+    "akhcfs_depth_N": ("akhcfs", {"mcts_depth": "N"}, None),
+    "akhcfs_fastest": ("akhcfs", {"mcts_kernel": "decided_fast_tanh"}, {"mcts_kernel": "reference"}),
 }
-"""what the throughput benchmark measures: a label, the controller and its options"""
+"""what the throughput benchmark measures: a label, the controller, its options batched and, where they differ, its
+options unbatched. ``akhcfs_fastest`` is the path before issue 13 against the fastest one: AK-HCFS at depth M with
+Pseudo-code 4 as written (``mcts_kernel: reference``), every run alone, against ``decided_fast_tanh`` batched (the
+same chosen R on every decision tested: ``tests/test_mcts_fast.py``)"""
 
 
 def _throughput(tim: pd.DataFrame, wall: float) -> dict[str, Any]:
@@ -93,17 +97,18 @@ def bench_throughput(controllers: Sequence[str] = ("cacc", "td3", "hcfs"), n_eve
     out: dict[str, Any] = {"events": len(evs), "events_akhcfs": len(slow), "scenarios": len(scs), "workers": 1,
                            "batch_slots": batch_slots, "load_before": _load()}
     for label in controllers:
-        c, opts = THROUGHPUT_CASES.get(label, (label, {}))
+        c, opts, alone_opts = THROUGHPUT_CASES.get(label, (label, {}, None))
         if c not in available():
             out[label] = {"skipped": "not registered"}
             continue
         e = slow if c == "akhcfs" else evs
+        alone = opts if alone_opts is None else alone_opts
         res = {}
-        for mode, slots in (("unbatched", 1), ("batched", batch_slots)):
-            r = _timed_sweep([c], scs, e, workers=1, batch_slots=slots, controller_options={c: opts} if opts else None)
+        for mode, slots, o in (("unbatched", 1, alone), ("batched", batch_slots, opts)):
+            r = _timed_sweep([c], scs, e, workers=1, batch_slots=slots, controller_options={c: o} if o else None)
             res[mode] = _throughput(r["timings"], r["wall_s"])
         u, b = res["unbatched"]["steps_per_s_per_core"], res["batched"]["steps_per_s_per_core"]
-        out[label] = {**res["batched"], "unbatched": res["unbatched"], "options": opts,
+        out[label] = {**res["batched"], "unbatched": res["unbatched"], "options": opts, "options_unbatched": alone,
                       "batched_over_unbatched": round(b / u, 2) if u and b else None}
     out["load_after"] = _load()
     return out
@@ -189,16 +194,21 @@ def run_all(quick: bool = False) -> dict[str, Any]:
     """Every sweep benchmark and the paper-scale projection.
 
     Full: throughput unbatched and batched on 10 test events x 15 scenarios per controller (AK-HCFS at its default
-    depth M and at depth N: 2 events), parallel efficiency on 60 x 15 runs each of HCFS and AK-HCFS (a sweep long
+    depth M, at depth N and with the fastest kernel against the reference: 2 events), parallel efficiency on 60 x 15
+    runs each of HCFS and AK-HCFS (a sweep long
     enough that the workers' start-up does not dominate, as at paper scale), memory over 1000 runs (checkpoints 100
-    and 1000).
+    and 1000); the projection also with AK-HCFS's fastest kernel (``projection_fastest``).
     ``quick`` (a smoke run, seconds per benchmark): 1 event x 15 scenarios, 2 x 15 runs, memory over 150 runs
     (checkpoints 100 and 150).
     """
-    ctl = [c for c in ("cacc", "td3", "hcfs", "akhcfs", "akhcfs_depth_N") if THROUGHPUT_CASES[c][0] in available()]
+    ctl = [c for c in THROUGHPUT_CASES if THROUGHPUT_CASES[c][0] in available()]
     thr = bench_throughput(ctl, n_events=1 if quick else 10, slow_events=1 if quick else 2)
     eff_ctl = [c for c in ("hcfs", "akhcfs") if c in available()] or ctl[:1]
     eff = bench_parallel_efficiency(eff_ctl, n_events=2 if quick else 60)
     mem = bench_memory(n_runs=150 if quick else 1000, checkpoints=(100, 150) if quick else (100, 1000))
-    return {"machine": machine(), "throughput": thr, "parallel_efficiency": eff,
-            "projection": project_paper_scale(thr, eff["efficiency"], workers=2), "memory": mem, "quick": quick}
+    out = {"machine": machine(), "throughput": thr, "parallel_efficiency": eff,
+           "projection": project_paper_scale(thr, eff["efficiency"], workers=2), "memory": mem, "quick": quick}
+    fastest = thr.get("akhcfs_fastest")
+    if isinstance(fastest, dict) and fastest.get("steps_per_s_per_core"):  # AK-HCFS with its fastest kernel
+        out["projection_fastest"] = project_paper_scale({**thr, "akhcfs": fastest}, eff["efficiency"], workers=2)
+    return out
