@@ -149,4 +149,4 @@ def test_only_the_colliding_avs_transition_is_terminal():
     assert terminal_flags([2, 3, 4], True, 3, "colliding") == [False, True, False]
     assert terminal_flags([2, 4], True, 3, "colliding") == [False, False]  # a human (3) ran into its predecessor
     assert terminal_flags([2, 3], True, None, "colliding") == [True, True]  # the rear vehicle is unknown
-    assert terminal_flags([2, 3, 4], True, 3, "all") == [True, True, True]  # how the shipped policy was trained
+    assert terminal_flags([2, 3, 4], True, 3, "all") == [True, True, True]  # the policy shipped before 2026-12-17
