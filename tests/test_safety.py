@@ -77,12 +77,12 @@ def test_safe_command_keeps_safe_commands_and_lowers_others_to_the_limit(cfg):
 
 
 def test_filtered_akhcfs_avoids_the_cut_out_akhcfs_collides_on(cfg):
-    ev = cut_out_event(15.0, 80.0, 5.0)
+    ev = cut_out_event(25.0, 80.0, 5.0)  # with the shipped policy AK-HCFS collides on it in AAAA and AAHA
     assert first_follower_avoidability(ev, 4, cfg).avoidable
     hits = {}
     for name in ("akhcfs", "akhcfs_sf"):
         c = make_controller(name, cfg)
-        runs = [run_event(ev, sc, c, cfg, backend=ModelBackend(cfg)) for sc in ("HAAA", "HAAH", "AAAA")]
+        runs = [run_event(ev, sc, c, cfg, backend=ModelBackend(cfg)) for sc in ("AAAA", "AAHA", "HAAA")]
         hits[name] = [r.collision for r in runs]
         if name == "akhcfs_sf":
             assert isinstance(c, SafetyFiltered) and c.name == "akhcfs_sf"
@@ -93,7 +93,7 @@ def test_filtered_akhcfs_avoids_the_cut_out_akhcfs_collides_on(cfg):
                 from akhcfs_sumo.vehicles.platoon import PlatoonState
                 tr = r.trace
                 st = PlatoonState(k, list(tr.x[k]), list(tr.v[k]), list(tr.a[k]), tr.is_av, tr.length, tr.dt)
-                inner.reset("HAAA", cfg, 0)
+                inner.reset("AAAA", cfg, 0)
                 for i in (j for j, f in enumerate(tr.is_av) if f):
                     assert tr.u[k, i] <= max(min(inner.act(st, i), cfg.av.a_bound), -cfg.av.a_bound) + 1e-12
     assert any(hits["akhcfs"]) and not any(hits["akhcfs_sf"]), hits

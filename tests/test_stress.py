@@ -261,8 +261,8 @@ def test_cut_in_and_cut_out_move_the_head_in_the_run(cfg, backend):
     from akhcfs_sumo.sim.backend import make_backend
 
     cin, cout = cut_in_event(25.0, 0.3, 22.0), cut_out_event(15.0, 50.0, 5.0)
-    for ev in (cin, cout):
-        res = run_event(ev, "AHAA", make_controller("td3", cfg), cfg, backend=make_backend(backend, cfg))
+    for ev in (cin, cout):  # CACC behind a human: no run-ending contact on either (no policy involved)
+        res = run_event(ev, "HAHH", make_controller("cacc", cfg), cfg, backend=make_backend(backend, cfg))
         tr, s = res.trace, onset_step(ev)
         assert not res.collision and res.steps == len(ev.x) - 1
         if ev is cin:

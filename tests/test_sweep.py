@@ -416,15 +416,17 @@ def test_one_and_two_workers_give_identical_tables(tmp_path, catalogue):
 def test_companion_windows_of_collisions(tmp_path, catalogue):
     from akhcfs_sumo.config import build_config
 
-    ev = catalogue["emd:1350-1346:0"]
-    weak = {"hcfs": ["av.a_bound=1.2"]}  # an AV that cannot brake hard enough collides on this event
+    ev = catalogue["emd:1088-1083:0"]
+    # CACC on AVs that cannot brake harder than 1.2 m/s^2: follower 1 runs into the head (no policy involved);
+    # TD3 with the normal bound does not
+    weak = {"cacc": ["av.a_bound=1.2"]}
     out = tmp_path / "sw"
-    run_sweep(["hcfs", "td3"], ["AAAA"], [ev], [0], out, workers=1, progress=False,
+    run_sweep(["cacc", "td3"], ["AAAA"], [ev], [0], out, workers=1, progress=False,
               cfg_for=lambda c: build_config(c, None, weak.get(c, [])))
     runs = pd.read_csv(out / "runs.csv")
     cases = pd.read_csv(out / "cases.csv")
     col = runs[runs["collision"]]
-    assert list(col["controller"]) == ["hcfs"] and len(cases) == 1
+    assert list(col["controller"]) == ["cacc"] and len(cases) == 1
     c = cases.iloc[0]
     assert c["controller"] == "td3" and c["of"] == col.iloc[0]["key"] and not c["collision"]
     src = json.loads((out / "runs" / f"{c['of']}.json").read_text())["collision_window"]
