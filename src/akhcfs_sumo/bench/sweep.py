@@ -60,6 +60,18 @@ def _timed_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: S
     return {"wall_s": wall, "timings": tim, "summary": df.attrs["summary"]}
 
 
+def _warm_up(controllers: Sequence[str], events: Sequence[Any], batch_slots: int,
+             controller_options: dict[str, dict[str, Any]] | None = None) -> None:
+    """A few short runs of the same configuration first, so that numba's disk cache holds every compiled kernel.
+
+    A timed sweep's workers then load the kernels instead of compiling them (a fresh checkout, as in CI or a new
+    clone, has an empty cache: compiling the batched AK-HCFS kernel takes about a minute, which would otherwise be
+    counted as run time).
+    """
+    _timed_sweep(controllers, mixed_scenarios(4)[:2], list(events)[:1], workers=1, max_steps=20,
+                 batch_slots=batch_slots, controller_options=controller_options)
+
+
 THROUGHPUT_CASES: dict[str, tuple[str, dict[str, Any], dict[str, Any] | None]] = {
     "cacc": ("cacc", {}, None), "td3": ("td3", {}, None), "hcfs": ("hcfs", {}, None), "akhcfs": ("akhcfs", {}, None),
     "akhcfs_depth_N": ("akhcfs", {"mcts_depth": "N"}, None),
@@ -86,6 +98,9 @@ def bench_throughput(controllers: Sequence[str] = ("cacc", "td3", "hcfs"), n_eve
                      slow_events: int | None = None) -> dict[str, Any]:
     """Per controller, one worker, unbatched (every run alone) and batched: runs per minute and steps/s per core.
 
+    Each timed sweep follows a short warm-up of the same configuration (:func:`_warm_up`: compiled kernels come
+    from numba's disk cache, not compiled in the timed runs).
+
     ``steps_per_s_per_core`` = simulated steps / sum of the runs' in-worker wall times (what one core does; a
     batched run's wall time is its share of its batch's); ``runs_per_min`` = runs / end-to-end wall time (with
     pool start-up and record writing); ``batched_over_unbatched`` the ratio of the two per-core rates. The AK-HCFS
@@ -105,6 +120,7 @@ def bench_throughput(controllers: Sequence[str] = ("cacc", "td3", "hcfs"), n_eve
         alone = opts if alone_opts is None else alone_opts
         res = {}
         for mode, slots, o in (("unbatched", 1, alone), ("batched", batch_slots, opts)):
+            _warm_up([c], e, slots, {c: o} if o else None)
             r = _timed_sweep([c], scs, e, workers=1, batch_slots=slots, controller_options={c: o} if o else None)
             res[mode] = _throughput(r["timings"], r["wall_s"])
         u, b = res["unbatched"]["steps_per_s_per_core"], res["batched"]["steps_per_s_per_core"]
@@ -125,9 +141,10 @@ def bench_parallel_efficiency(controller: str | Sequence[str] = "hcfs", n_events
     scs = list(scenarios or mixed_scenarios(4))
     evs = shipped_test_events(n_events)
     res = {}
+    ctl = [controller] if isinstance(controller, str) else list(controller)
+    _warm_up(ctl, evs, batch_slots)
     load0 = _load()
     for w in (1, 2):
-        ctl = [controller] if isinstance(controller, str) else list(controller)
         r = _timed_sweep(ctl, scs, evs, workers=w, batch_slots=batch_slots)
         tim = r["timings"]
         res[w] = {"wall_s": r["wall_s"], "busy_s": float(tim["wall_s"].sum()), "runs": len(tim),
