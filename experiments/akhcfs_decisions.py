@@ -34,14 +34,14 @@ import numpy as np
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from akhcfs_selection import git, sha256  # the sibling script, on the path set just above
+from akhcfs_selection import clean_code_version, git, sha256  # the sibling script, on the path set just above
 
 from akhcfs_sumo.config import Config, build_config
 from akhcfs_sumo.controllers import make_controller
 from akhcfs_sumo.data.events import Event, load_catalogue
 from akhcfs_sumo.io import atomic_write_json, atomic_write_text
 from akhcfs_sumo.paths import CONTROLLERS_DIR, DEFAULT_CATALOGUE, EXPERIMENTS_DIR, REPO_ROOT
-from akhcfs_sumo.provenance import code_version, now_iso, versions
+from akhcfs_sumo.provenance import now_iso, versions
 from akhcfs_sumo.scenarios import mixed_scenarios
 from akhcfs_sumo.sim.batch import Job, run_batch
 
@@ -59,6 +59,14 @@ def policy_files(study_policies: Path) -> dict[str, Path]:
     files = {p.stem: p for p in sorted(study_policies.glob("*.pt")) if not p.stem.startswith("sb3_")}
     files["shipped"] = CONTROLLERS_DIR / "td3_policy.pt"
     return files
+
+
+def repo_relative(arg: str) -> str:
+    """A command-line argument as recorded: a path inside the repository relative to its root, else as given."""
+    p = Path(arg)
+    if p.is_absolute() and p.resolve().is_relative_to(REPO_ROOT):
+        return str(p.resolve().relative_to(REPO_ROOT))
+    return arg
 
 
 def run_config(policy: Path) -> Config:
@@ -217,10 +225,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--allow-dirty", action="store_true", help="run although the code differs from its commit")
     a = ap.parse_args(argv)
     out = Path(a.out)
-    version = code_version()
-    if version.endswith("-dirty") and not a.allow_dirty:
-        print(f"code version {version}: commit first (results come from a clean committed version), or "
-              "--allow-dirty", file=sys.stderr)
+    version = clean_code_version(a.allow_dirty)
+    if version is None:
         return 2
     files = policy_files(Path(a.policies))
     if len(files) < 2:
@@ -230,15 +236,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     started, t0 = now_iso(), time.perf_counter()
     counts = run_policies(files, len(events), out, a.workers)
     cfg = run_config(files["shipped"])
-    info = {"command": " ".join(["experiments/akhcfs_decisions.py", *(argv if argv is not None else sys.argv[1:])]),
+    args = argv if argv is not None else sys.argv[1:]
+    info = {"command": " ".join(["experiments/akhcfs_decisions.py", *(repo_relative(x) for x in args)]),
             "code_version": version, "git_head": git("rev-parse", "HEAD"), "started": started,
             "finished": now_iso(), "elapsed_s": round(time.perf_counter() - t0, 1), "workers": a.workers,
             "batch_slots": SLOTS, "seed": 0, "events": [e.event_id for e in events],
             "data_version": load_catalogue(DEFAULT_CATALOGUE).data_version, "scenarios": mixed_scenarios(4),
             "mcts_depth": cfg.akhcfs.mcts_depth, "r_actions": list(cfg.akhcfs.r_actions),
             "horizon": cfg.akhcfs.horizon, "h_edges": list(H_EDGES), "akhcfs": cfg.to_dict()["akhcfs"],
-            "policies": {n: {"path": str(p.resolve().relative_to(REPO_ROOT)) if p.resolve().is_relative_to(REPO_ROOT)
-                             else str(p), "sha256": sha256(p)} for n, p in files.items()},
+            "policies": {n: {"path": repo_relative(str(p.resolve())), "sha256": sha256(p)} for n, p in files.items()},
             "counts": counts, "versions": versions(),
             "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count()}}
     tab = table(counts)

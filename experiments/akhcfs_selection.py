@@ -495,6 +495,16 @@ def sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def clean_code_version(allow_dirty: bool) -> str | None:
+    """The code version, or None (with the reason on stderr) if it is dirty and ``allow_dirty`` is not set."""
+    version = code_version()
+    if version.endswith("-dirty") and not allow_dirty:
+        print(f"code version {version}: commit first (results come from a clean committed version), or "
+              "--allow-dirty", file=sys.stderr)
+        return None
+    return version
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the candidates and the references, apply the rule, write the results."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -507,10 +517,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--allow-dirty", action="store_true", help="run although the code differs from its commit")
     a = ap.parse_args(argv)
     out = Path(a.out)
-    version = code_version()
-    if version.endswith("-dirty") and not a.allow_dirty:
-        print(f"code version {version}: commit first (results come from a clean committed version), or "
-              "--allow-dirty", file=sys.stderr)
+    version = clean_code_version(a.allow_dirty)
+    if version is None:
         return 2
     if a.events is not None and out.resolve() == OUT.resolve():
         print("--events N is a smoke test: give another --out", file=sys.stderr)
