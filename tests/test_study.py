@@ -19,7 +19,7 @@ import pytest
 from akhcfs_sumo.cli import main
 from akhcfs_sumo.study.plan import PEER_RULE, StudySettings, at_least_as_good, snapshots, train_config, training_specs
 from akhcfs_sumo.study.render import overall_text
-from akhcfs_sumo.study.stats import EventBootstrap, check_tables, controller_row, rescue_row
+from akhcfs_sumo.study.stats import EventBootstrap, check_tables, controller_row, peer_tests, rescue_row
 from akhcfs_sumo.study.verdict import CLAIMS, OVERALL, check_verdict
 
 
@@ -262,6 +262,11 @@ def test_quick_study_gains_the_peer(quick_study):
         n_yes = int(peer[peer["kind"] == kind]["project_at_least_as_good"].astype(bool).sum())
         assert f"- {kind}: the project's agent is at least as good as Stable-Baselines3's on {n_yes} of 1 seeds" \
             in section
+    # the two learners across seeds: peer_tests.csv from peer.csv, and its lines on the page
+    tests = pd.read_csv(out / "peer_tests.csv")
+    pd.testing.assert_frame_equal(tests, peer_tests(peer), check_dtype=False)
+    assert "Across the seeds (added after the study had run" in section
+    assert all(f"- {kind}: " in section.split("Across the seeds")[1] for kind in ("best", "last"))
     # --peer-hybrids later: the hybrids join the peer's sweeps, whose TD3 runs are kept
     assert main(["study", "--quick", "--seeds", "0", "--out", str(out), "--workers", "2", "--no-progress",
                  "--peer-hybrids"]) == 0

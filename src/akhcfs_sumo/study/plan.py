@@ -67,6 +67,12 @@ PEER_RULE = ("the project's agent is at least as good as Stable-Baselines3's on 
              "fewer held-back collisions, or as many and a mean held-back return at least as high (held-back: the "
              "train events held back from training, as for the selection; not the test split)")
 """how the project's TD3 and the peer are compared per seed and kind (:func:`at_least_as_good`), printed on the page"""
+PEER_TEST_RULE = ("added after the study had run and its per-seed table had been read, so it decides nothing on its "
+                  "own: the seeds do not pair the two learners (they share the seed's number, not a random stream; "
+                  "their update rules are the same, tests/agents/test_td3_equivalence.py), so each learner's seeds "
+                  "are compared as two independent samples of its training outcomes: the difference of their means "
+                  "with a two-sided permutation test, a difference called detected at p < 0.05")
+"""how the two learners are compared across seeds (:func:`~akhcfs_sumo.study.stats.peer_tests`), printed on the page"""
 
 
 @dataclass(frozen=True)

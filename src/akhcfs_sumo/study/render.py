@@ -19,8 +19,8 @@ from matplotlib.figure import Figure
 
 from akhcfs_sumo.io import atomic_write_bytes
 from akhcfs_sumo.report.render import md_table
-from akhcfs_sumo.study.plan import PEER_KINDS, PEER_RULE
-from akhcfs_sumo.study.stats import BOOT_SEED, HYBRIDS, METRICS, N_BOOT
+from akhcfs_sumo.study.plan import PEER_KINDS, PEER_RULE, PEER_TEST_RULE
+from akhcfs_sumo.study.stats import BOOT_SEED, HYBRIDS, METRICS, N_BOOT, PEER_TEST_ALPHA, PEER_TEST_MEASURES
 from akhcfs_sumo.study.verdict import COLLISIONS, OVERALL, RULES
 
 NAMES = {"td3": "TD3", "hcfs": "HCFS", "akhcfs": "AK-HCFS", "cacc": "CACC"}
@@ -172,8 +172,11 @@ def _verdict_word(v: Any) -> str:
     return "yes" if bool(v) else "no"
 
 
-def peer_lines(peer: pd.DataFrame) -> list[str]:
-    """The section on ``peer.csv``: the rule (:data:`~akhcfs_sumo.study.plan.PEER_RULE`), the table, the counts."""
+def peer_lines(peer: pd.DataFrame, tests: pd.DataFrame | None = None) -> list[str]:
+    """The section on ``peer.csv``: the rule (:data:`~akhcfs_sumo.study.plan.PEER_RULE`), the table, the counts.
+
+    With ``tests`` (``peer_tests.csv``), the comparison across seeds after them (:func:`peer_test_lines`).
+    """
     out = [f"- rule: {PEER_RULE}", ""]
     rows = []
     for _, r in peer.iterrows():
@@ -198,6 +201,34 @@ def peer_lines(peer: pd.DataFrame) -> list[str]:
                    f"{n_cmp} seeds" + (f" ({', '.join(yes)})" if yes else "")
                    + (f"; not on {', '.join(no)}" if no else "")
                    + (f"; {len(words) - n_cmp} not comparable" if len(words) > n_cmp else "") + ".")
+    if tests is not None and len(tests):
+        out += ["", *peer_test_lines(tests)]
+    return out
+
+
+def peer_test_lines(tests: pd.DataFrame) -> list[str]:
+    """The two learners across seeds: the rule, the table of ``peer_tests.csv`` and one conclusion per kind."""
+    out = [f"Across the seeds ({PEER_TEST_RULE}):", ""]
+    rows = [[str(r["kind"]), PEER_TEST_MEASURES.get(str(r["measure"]), str(r["measure"])), str(int(r["n_seeds"])),
+             _num(r["project_mean"]), _num(r["sb3_mean"]), _num(r["difference"]), _num(r["p"], 3)]
+            for _, r in tests.iterrows()]
+    out += [md_table(["kind", "measure", "seeds", "project's mean", "SB3's mean", "project - SB3", "p"], rows, 0), ""]
+    for kind in dict.fromkeys(tests["kind"]):
+        g = tests[(tests["kind"] == kind) & tests["p"].notna()]
+        if not len(g):
+            out.append(f"- {kind}: not testable.")
+            continue
+        hit = g[g["detected"].astype(bool)]
+        if len(hit):
+            parts = [f"{PEER_TEST_MEASURES.get(str(r['measure']), r['measure'])} "
+                     f"({'higher' if r['difference'] > 0 else 'lower'} for the project's agent, p = {r['p']:.3f})"
+                     for _, r in hit.iterrows()]
+            out.append(f"- {kind}: the two learners differ in " + "; ".join(parts) + ".")
+        else:
+            low = g.loc[g["p"].idxmin()]
+            out.append(f"- {kind}: no difference between the two learners detected over {int(g['n_seeds'].max())} "
+                       f"seeds (every p >= {PEER_TEST_ALPHA:g}; the smallest, {low['p']:.3f}, for "
+                       f"{PEER_TEST_MEASURES.get(str(low['measure']), low['measure'])}).")
     return out
 
 
@@ -213,11 +244,13 @@ def wall_lines(walls: dict[str, float], trainings: Sequence[dict[str, Any]], swe
 
 
 def study_markdown(spec: pd.DataFrame, rescue: pd.DataFrame, info: dict[str, Any],
-                   verdict: pd.DataFrame | None = None, peer: pd.DataFrame | None = None) -> str:
+                   verdict: pd.DataFrame | None = None, peer: pd.DataFrame | None = None,
+                   peer_tests: pd.DataFrame | None = None) -> str:
     """The whole page.
 
     With the verdict section when ``verdict`` (the table of ``verdict.csv``) is given, and the section on the
-    Stable-Baselines3 peer when ``peer`` (the table of ``peer.csv``) is.
+    Stable-Baselines3 peer when ``peer`` (the table of ``peer.csv``) is, ending with the comparison across seeds
+    when ``peer_tests`` (``peer_tests.csv``) is.
     """
     s = info["settings"]
     has_peer = peer is not None
@@ -256,7 +289,7 @@ def study_markdown(spec: pd.DataFrame, rescue: pd.DataFrame, info: dict[str, Any
             "from each training's log; test collisions of TD3 alone with each policy on the study's test runs "
             "(95 % intervals)" + ("; the peer's policies ran with HCFS and AK-HCFS too (tables above)."
                                    if s.get("peer_hybrids") else "; the peer's policies ran with TD3 alone."), "",
-            *peer_lines(peer), ""] if peer is not None else []),
+            *peer_lines(peer, peer_tests), ""] if peer is not None else []),
          "## Rescued and harmed (paired: the same event, scenario and seed)", "",
          "rescued: TD3 alone collides and the hybrid does not; harmed: the hybrid collides and TD3 alone does not; "
          "hybrid - TD3 = harmed - rescued.", "", *rescue_lines(rescue), "",

@@ -48,7 +48,7 @@ from akhcfs_sumo.study.plan import (
     weights_hash,
 )
 from akhcfs_sumo.study.render import FIGURE, draw_figure, study_markdown
-from akhcfs_sumo.study.stats import EventBootstrap, check_tables, controller_row, policy_tables
+from akhcfs_sumo.study.stats import EventBootstrap, check_tables, controller_row, peer_tests, policy_tables
 from akhcfs_sumo.study.training import run_trainings
 from akhcfs_sumo.study.verdict import check_verdict, policy_evidence, verdict_table
 from akhcfs_sumo.sweep import load_tables, select_events
@@ -231,10 +231,13 @@ def run_study(settings: StudySettings, out_dir: str | Path, *, workers: int = 2,
     atomic_write_text(out / "spectrum.csv", spectrum.to_csv(index=False, float_format="%.6g"))
     atomic_write_text(out / "rescue.csv", rescue.to_csv(index=False, float_format="%.6g"))
     atomic_write_text(out / "verdict.csv", verdict.to_csv(index=False, float_format="%.6g"))
-    if peer is not None:
+    tests = peer_tests(peer) if peer is not None else None
+    if peer is not None and tests is not None:
         atomic_write_text(out / "peer.csv", peer.to_csv(index=False, float_format="%.6g"))
+        atomic_write_text(out / "peer_tests.csv", tests.to_csv(index=False, float_format="%.6g"))
     else:  # the analysis is this invocation's: no table of a peer it left out
         (out / "peer.csv").unlink(missing_ok=True)
+        (out / "peer_tests.csv").unlink(missing_ok=True)
     draw_figure(spectrum, out / FIGURE)
     walls["analyse"] = time.perf_counter() - t
     walls["total"] = time.perf_counter() - t_all
@@ -243,7 +246,7 @@ def run_study(settings: StudySettings, out_dir: str | Path, *, workers: int = 2,
     info.update({"status": "complete", "finished": now_iso()})
     info["history"].append({"started": started, "finished": info["finished"], "code_version": info["code_version"],
                             "walls": info["walls"], "seeds": list(settings.seeds), "peer": settings.peer})
-    atomic_write_text(out / "study.md", study_markdown(spectrum, rescue, info, verdict, peer))
+    atomic_write_text(out / "study.md", study_markdown(spectrum, rescue, info, verdict, peer, tests))
     atomic_write_json(out / "study.json", info)
     log(f"study: done in {walls['total']:.0f} s -- {out / 'study.md'}")
     return info

@@ -16,6 +16,7 @@ its interval from the same resamples (:meth:`EventBootstrap.mean_difference`).
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -35,6 +36,15 @@ METRICS = {"mean_ttc": "mean TTC in 0-2.7 s [s]", "mean_abs_jerk": "mean |jerk| 
 """AV metrics of the sweep's ``results.csv`` that the study reports, with their labels"""
 HYBRIDS = ("hcfs", "akhcfs")
 """the controllers compared with TD3 alone"""
+PERM_EXACT_MAX = 20_000
+"""the permutation test enumerates every split of the pooled values up to this many, else draws :data:`PERM_DRAWS`"""
+PERM_DRAWS = 20_000
+"""random splits of the permutation test when there are more than :data:`PERM_EXACT_MAX` (seeded by BOOT_SEED)"""
+PEER_TEST_MEASURES = {"heldback_return": "held-back mean return", "heldback_collisions": "held-back collisions",
+                      "test_collisions": "test collisions of TD3 alone"}
+"""the ``peer.csv`` measures compared between the two learners across seeds (:func:`peer_tests`), with labels"""
+PEER_TEST_ALPHA = 0.05
+"""two-sided level at which :func:`peer_tests` calls a difference between the learners detected"""
 
 
 @dataclass(frozen=True)
@@ -218,3 +228,59 @@ def check_tables(spectrum: pd.DataFrame, rescue: pd.DataFrame) -> list[str]:
             if not r[f"{m}_lo"] - tol <= r[m] <= r[f"{m}_hi"] + tol:
                 bad.append(f"{who}: {m} {r[m]} outside its interval")
     return bad
+
+
+def permutation_p(a: Sequence[float], b: Sequence[float]) -> float:
+    """Two-sided p-value of ``mean(a) - mean(b)`` for two independent samples (permutation test).
+
+    Under the null hypothesis that both samples come from one distribution every split of the pooled values into
+    groups of ``len(a)`` and ``len(b)`` is equally likely; p is the share of splits whose |difference of means| is
+    at least the observed one (every split when there are at most :data:`PERM_EXACT_MAX`, else
+    :data:`PERM_DRAWS` random splits from a generator seeded by :data:`BOOT_SEED`, the observed split counted).
+    NaN when either sample is empty or holds a non-finite value.
+    """
+    x = np.asarray(list(a) + list(b), dtype=float)
+    n_a = len(a)
+    if n_a == 0 or len(b) == 0 or not np.all(np.isfinite(x)):
+        return math.nan
+    total = float(x.sum())
+    n = len(x)
+
+    def diff(sum_a: np.ndarray) -> np.ndarray:
+        return sum_a / n_a - (total - sum_a) / (n - n_a)
+
+    observed = abs(float(diff(np.array(x[:n_a].sum()))))
+    tol = 1e-9 * max(1.0, float(np.abs(x).max()))
+    if math.comb(n, n_a) <= PERM_EXACT_MAX:
+        sums = np.array([x[list(idx)].sum() for idx in itertools.combinations(range(n), n_a)])
+        return float(np.mean(np.abs(diff(sums)) >= observed - tol))
+    rng = np.random.default_rng(BOOT_SEED)
+    sums = np.array([x[rng.permutation(n)[:n_a]].sum() for _ in range(PERM_DRAWS)])
+    return float((1 + np.sum(np.abs(diff(sums)) >= observed - tol)) / (PERM_DRAWS + 1))
+
+
+def peer_tests(peer: pd.DataFrame) -> pd.DataFrame:
+    """The two learners of ``peer.csv`` compared across seeds, per kind and measure (``peer_tests.csv``).
+
+    Unpaired: the project's ``s<seed>`` and Stable-Baselines3's ``sb3_s<seed>`` share the seed's number but no random
+    stream (same update rule, different generators: ``tests/agents/test_td3_equivalence.py``), so a seed does not
+    pair them; each learner's seeds are a sample of its training outcomes. Per kind and measure of
+    :data:`PEER_TEST_MEASURES`: the seeds compared, each side's mean over them, the difference (project - SB3) and
+    :func:`permutation_p`; ``detected`` when p < :data:`PEER_TEST_ALPHA`.
+    """
+    rows: list[dict[str, Any]] = []
+    for kind in dict.fromkeys(peer["kind"]):
+        g = peer[peer["kind"] == kind]
+        for m in PEER_TEST_MEASURES:
+            a = g[f"project_{m}"].to_numpy(float)
+            b = g[f"sb3_{m}"].to_numpy(float)
+            ok = np.isfinite(a) & np.isfinite(b)
+            a, b = a[ok], b[ok]
+            p = permutation_p(a, b)
+            rows.append({"kind": kind, "measure": m, "n_seeds": int(ok.sum()),
+                         "project_mean": float(a.mean()) if a.size else math.nan,
+                         "sb3_mean": float(b.mean()) if b.size else math.nan,
+                         "difference": float(a.mean() - b.mean()) if a.size else math.nan, "p": p,
+                         "detected": bool(p < PEER_TEST_ALPHA) if math.isfinite(p) else False})
+    return pd.DataFrame(rows, columns=["kind", "measure", "n_seeds", "project_mean", "sb3_mean", "difference", "p",
+                                       "detected"])
