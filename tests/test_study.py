@@ -190,6 +190,9 @@ def test_quick_study_resumes_and_refuses_another_scope(quick_study, capsys):
     assert all(t["skipped"] for t in rec["trainings"])
     assert all(s["n_run_now"] == 0 for s in rec["sweeps"].values())
     assert (out / "spectrum.csv").read_text() == before and len(rec["history"]) == 2
+    md = (out / "study.md").read_text()
+    line = next(x for x in md.splitlines() if x.startswith("Completed invocations"))
+    assert [h["started"] in line for h in rec["history"]] == [True, True]  # the first invocation's time stays
     capsys.readouterr()
     assert main(["study", "--quick", "--steps", "2000", "--seeds", "0", "--out", str(out)]) == 2
     assert "another scope" in capsys.readouterr().err

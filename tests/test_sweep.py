@@ -496,3 +496,17 @@ def test_a_hung_run_times_out_is_recorded_as_failed_and_the_sweep_goes_on(plugin
     failed = pd.read_csv(tmp_path / "o" / "failed.csv")
     assert set(failed["scenario"]) == {"AAAA"} and failed["reason"].str.contains("timed out").all()
     assert time.perf_counter() - t0 < 120
+
+
+def test_worker_initializer_does_the_process_set_up_before_any_run():
+    """A pool worker imports libsumo and sets numba's compiler target up in its initializer (not in its first run)."""
+    code = textwrap.dedent("""
+        import sys
+        from akhcfs_sumo.sweep.worker import WorkerSettings, init_worker
+        assert "libsumo" not in sys.modules
+        init_worker(WorkerSettings(ignore_sigint=False))
+        from akhcfs_sumo.jit import warm_up
+        print("libsumo" in sys.modules, warm_up())
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
+    assert out.stdout.split() == ["True", "2.0"]

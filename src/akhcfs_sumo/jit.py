@@ -113,3 +113,20 @@ class Kernel:
         self._entry = self.twin.overloads[sig].entry_point
         return out
 
+
+
+@njit(cache=True)
+def _first_kernel(x: float) -> float:  # pragma: no cover - runs compiled
+    """The smallest cached kernel: calling it makes numba set up its compiler target (see :func:`warm_up`)."""
+    return x + 1.0
+
+
+def warm_up() -> float:
+    """Make numba's one-time set-up of the process now, not in the first kernel a run calls.
+
+    The first compiled call of a process, even one loaded from the disk cache, loads numba's target registries
+    (with its linear-algebra support, which imports SciPy): about 0.7 s on this machine, counted otherwise in the
+    wall time of whichever run comes first. Pool workers call this from their initializer
+    (:func:`akhcfs_sumo.sweep.worker.init_worker`). Returns the kernel's value (2.0).
+    """
+    return float(_first_kernel(1.0))

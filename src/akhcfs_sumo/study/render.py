@@ -232,9 +232,15 @@ def peer_test_lines(tests: pd.DataFrame) -> list[str]:
     return out
 
 
-def wall_lines(walls: dict[str, float], trainings: Sequence[dict[str, Any]], sweeps: dict[str, Any]) -> list[str]:
-    """Wall times: the phases of this invocation, every training, every sweep."""
+def wall_lines(walls: dict[str, float], trainings: Sequence[dict[str, Any]], sweeps: dict[str, Any],
+               history: Sequence[dict[str, Any]] = ()) -> list[str]:
+    """Wall times: the phases of this invocation, the completed invocations (``history``), every training, sweep."""
     out = [md_table(["phase", "this invocation [s]"], [[k, f"{v:.1f}"] for k, v in walls.items()], 1), ""]
+    if history:
+        out += ["Completed invocations (`study.json` history; an interrupted one is not listed, its work is resumed "
+                "by the next): " + "; ".join(
+                    f"{h.get('started', '?')} by {h.get('code_version', '?')}, "
+                    f"{_num((h.get('walls') or {}).get('total'), 0)} s" for h in history) + ".", ""]
     out.append("Trainings (the trainer's own wall time, over all its resumes): " + ", ".join(
         f"{t['name']} {_num(t.get('train_wall_s'), 0)} s" for t in trainings) + ".")
     out.append("")
@@ -298,7 +304,8 @@ def study_markdown(spec: pd.DataFrame, rescue: pd.DataFrame, info: dict[str, Any
          "## AV metrics (mean over the AVs of every run, 95 % intervals)", "",
          "mean TTC: each AV's mean TTC over its steps with 0 <= TTC <= 2.7 s (AVs never in that range left out, n: "
          "AVs counted).", "", *metric_lines(spec), "",
-         "## Wall times", "", *wall_lines(info["walls"], info["trainings"], info["sweeps"]), ""]
+         "## Wall times", "",
+         *wall_lines(info["walls"], info["trainings"], info["sweeps"], info.get("history", [])), ""]
     return "\n".join(L)
 
 

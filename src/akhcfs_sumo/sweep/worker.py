@@ -34,10 +34,11 @@ import numpy as np
 
 from akhcfs_sumo.config import Config, config_hash
 from akhcfs_sumo.controllers import make_controller
+from akhcfs_sumo.jit import warm_up
 from akhcfs_sumo.provenance import code_version
 from akhcfs_sumo.sim.backend import Backend, make_backend
 from akhcfs_sumo.sim.batch import DEFAULT_SLOTS, Job, run_batch
-from akhcfs_sumo.sim.cosim import road_length
+from akhcfs_sumo.sim.cosim import libsumo_module, road_length
 from akhcfs_sumo.sim.run import RunResult, has_head_jump, run_event
 from akhcfs_sumo.sweep.records import base_record, one_line, run_record, trace_window
 from akhcfs_sumo.sweep.tasks import Task, import_plugins
@@ -77,7 +78,11 @@ def _watch_parent(ppid: int) -> None:
 
 
 def init_worker(settings: WorkerSettings) -> None:
-    """Pool initializer: ignore Ctrl-C (the parent handles it), one torch thread, plugins, parent watchdog."""
+    """Pool initializer: ignore Ctrl-C (the parent handles it), one torch thread, plugins, parent watchdog.
+
+    It also does the process's one-time set-up that every run needs (importing libsumo, numba's compiler target:
+    :func:`akhcfs_sumo.jit.warm_up`), so that no run's recorded wall time carries it: about 1 s per worker here.
+    """
     if _WORKER["init"]:
         return
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
@@ -92,6 +97,9 @@ def init_worker(settings: WorkerSettings) -> None:
     if settings.watch_parent:
         threading.Thread(target=_watch_parent, args=(os.getppid(),), name="akhcfs-parent-watchdog",
                          daemon=True).start()
+    with contextlib.suppress(Exception):  # a missing libsumo is reported by the run that needs it, clearly
+        libsumo_module()
+    warm_up()
     _WORKER["settings"] = settings
     _WORKER["init"] = True
 
