@@ -195,3 +195,34 @@ def test_only_the_humans_are_read_back_and_a_speed_sumo_would_change_reads_all(c
             assert not same_result(run_event(j.event, j.scenario, make(j), cfg, backend=backend, seed=j.seed,
                                              max_steps=j.max_steps), r), (force, j.scenario)
         backend.close()
+
+
+def test_akhcfs_decisions_with_the_same_inputs_are_searched_once(monkeypatch):
+    """Scenarios that differ only behind an AV give it the same decision inputs: one search, copied, same runs.
+
+    Vehicles behind never act on those in front (SUMO's car following looks ahead only, and so does the AK-HCFS
+    lookahead), so on one event with one seed the 32 AVs of the 15 four-follower scenarios have 15 distinct
+    platoons in front of them (1 + 2 + 4 + 8 prefixes ending in A) at every step.
+    """
+    import akhcfs_sumo.sim.batch as batch_module
+
+    cfg = build_config("akhcfs", None, ["akhcfs.mcts_depth=N"])
+    got: dict[bool, Any] = {}
+    results: dict[bool, dict[str, RunResult]] = {}
+    for share in (True, False):
+        def spy(*args: Any, share: bool = share, **kw: Any) -> Any:
+            d = decider_for(*args, **kw)
+            d.share = share
+            got[share] = d
+            return d
+
+        monkeypatch.setattr(batch_module, "decider_for", spy)
+        jobs = [Job(test_events(1)[0], sc, 0, 30) for sc in mixed_scenarios(4)]
+        results[share] = {j.scenario: r for j, r in run_batch(jobs, lambda j: make_controller("akhcfs", cfg), cfg,
+                                                                slots=16)}
+    assert all(r.steps == 30 and not r.collision for r in results[True].values())
+    n_av = sum(sc.count("A") for sc in mixed_scenarios(4))
+    assert (n_av, got[True].decisions, got[True].searched) == (32, 30 * 32, 30 * 15)
+    assert got[False].decisions == got[False].searched == 30 * 32
+    bad = {sc: same_result(results[True][sc], results[False][sc]) for sc in results[True]}
+    assert not any(bad.values()), bad

@@ -13,6 +13,7 @@ compiled form) runs through :class:`PerAVDecider`, which calls its single-AV ``a
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -117,9 +118,45 @@ def hcfs_all(s: BatchArrays, lp: LookaheadParams, net: ActorNet, work: Any, beta
 
 
 @formula
+def same_bits(p: float, q: float) -> bool:
+    """Whether two floats are the same bits (NaN never is: a decision with a NaN input is never shared)."""
+    return p == q and math.copysign(1.0, p) == math.copysign(1.0, q)
+
+
+@formula
+def same_decision_inputs(s: BatchArrays, b: int, c: int, i: int, hv: Any, hv_c: Any, seeds: Any) -> bool:
+    """Whether AV i of slot b has exactly the inputs of an AK-HCFS decision that AV i of slot c had this step.
+
+    A decision (:func:`~akhcfs_sumo.controllers.akhcfs.decision.decide`) reads the states of vehicles 0..i (the
+    ego and the vehicles in front: its lookahead predicts those only), which of them are AVs, the head's
+    predicted speeds ``hv`` and its seed; the parameters and the policy are the decider's. Same bits in all of
+    them: the same decision, bit for bit.
+    """
+    if seeds[b, i] != seeds[c, i]:
+        return False
+    for t in range(i + 1):
+        if s.is_av[b, t] != s.is_av[c, t] or not (same_bits(s.x[b, t], s.x[c, t]) and same_bits(s.v[b, t], s.v[c, t])
+                                                   and same_bits(s.a[b, t], s.a[c, t])):
+            return False
+    for t in range(hv.shape[0]):  # noqa: SIM110 - a loop numba compiles (no generator expression)
+        if not same_bits(hv[t], hv_c[t]):
+            return False
+    return True
+
+
+@formula
 def akhcfs_all(s: BatchArrays, lp: LookaheadParams, d: Any, net: ActorNet, seeds: Any, head_mode: int, ws: Any,
-               hv: Any, out: Any) -> None:
-    """One AK-HCFS decision (Eqs. 16-21) for every AV of every active slot; ``out[b, i]`` = the decision record."""
+               hv: Any, out: Any, share: bool, done_b: Any, done_hv: Any) -> int:
+    """One AK-HCFS decision (Eqs. 16-21) for every AV of every active slot; ``out[b, i]`` = the decision record.
+
+    With ``share``, an AV whose decision inputs are exactly those of an AV already decided in this call
+    (:func:`same_decision_inputs`: the same event, step, seed and platoon in front, as in two scenarios that
+    differ only behind it) gets a copy of that decision instead of a new search. ``done_b[i, q]`` and
+    ``done_hv[i, q]`` are scratch space (slot and head prediction of the q-th decision searched for ego i).
+    Returns the number of searches run (decisions not copied).
+    """
+    n_done = np.zeros(done_b.shape[0], dtype=np.int64)
+    searched = 0
     for b in range(s.active.shape[0]):
         if not s.active[b]:
             continue
@@ -128,10 +165,30 @@ def akhcfs_all(s: BatchArrays, lp: LookaheadParams, d: Any, net: ActorNet, seeds
             if not s.is_av[b, i]:
                 continue
             head_speeds(s, b, head_mode, lp.platoon.idm.dt, hv)
+            src = -1
+            if share:
+                for q in range(n_done[i]):
+                    c = done_b[i, q]
+                    if same_decision_inputs(s, b, c, i, hv, done_hv[i, q], seeds):
+                        src = c
+                        break
+            if src >= 0:
+                for f in range(out.shape[2]):
+                    out[b, i, f] = out[src, i, f]
+                s.u[b, i] = out[b, i, 0]
+                continue
             decide(s.x[b, :n], s.v[b, :n], s.a[b, :n], s.is_av[b, :n], i, hv, lp, d, net, seeds[b, i], ws)
+            searched += 1
             for f in range(ws.out.shape[0]):
                 out[b, i, f] = ws.out[f]
             s.u[b, i] = ws.out[0]
+            if share:
+                q = n_done[i]
+                done_b[i, q] = b
+                for t in range(hv.shape[0]):
+                    done_hv[i, q, t] = hv[t]
+                n_done[i] = q + 1
+    return searched
 
 
 class BatchDecider:
@@ -247,6 +304,14 @@ class AKHCFSDecider(BatchDecider):
         self.out = np.zeros((slots, n_vehicles, proto._ws.out.shape[0]))
         self.run_seed = [0] * slots
         self.rows: list[list[tuple[float, ...]]] = [[] for _ in range(slots)]
+        self.share = True
+        """copy a decision to AVs with exactly the same inputs this step (:func:`akhcfs_all`); the same results"""
+        self.done_b = np.zeros((n_vehicles, slots), dtype=np.int64)
+        self.done_hv = np.zeros((n_vehicles, slots, proto.p.horizon))
+        self.decisions = 0
+        """AK-HCFS decisions made so far (every AV of every step)"""
+        self.searched = 0
+        """of them, the ones searched (the rest were copies of a decision with the same inputs)"""
         self._k = Kernel(akhcfs_all)
 
     def start(self, b: int, controller: Controller, scenario: str, cfg: Any, seed: int,
@@ -263,7 +328,9 @@ class AKHCFSDecider(BatchDecider):
             k, seed = int(s.k[b]), self.run_seed[b]
             for i in np.flatnonzero(s.is_av[b, :int(s.n_veh[b])]).tolist():
                 self.seeds[b, i] = mix_seed(seed, k, i)
-        self._k(s, self.lp, self.d, self.net, self.seeds, self.head_mode, self.ws, self.hv, self.out)
+        self.searched += int(self._k(s, self.lp, self.d, self.net, self.seeds, self.head_mode, self.ws, self.hv,
+                                     self.out, self.share, self.done_b, self.done_hv))
+        self.decisions += int(np.count_nonzero(s.is_av[s.active]))
         if self.trace:
             for b in active:
                 k = int(s.k[b])
