@@ -510,3 +510,26 @@ def test_worker_initializer_does_the_process_set_up_before_any_run():
     """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
     assert out.stdout.split() == ["True", "2.0"]
+
+
+def test_chunks_keep_one_configuration_and_end_in_short_chunks():
+    """make_chunks: every task once, one controller configuration per chunk, and a tail of chunks of B runs."""
+    from akhcfs_sumo.paths import DEFAULT_CATALOGUE
+    from akhcfs_sumo.sweep.pool import make_chunks
+    from akhcfs_sumo.sweep.tasks import plan_sweep
+
+    events = list(load_catalogue(DEFAULT_CATALOGUE).subset("test"))[:12]
+    plan = plan_sweep(["cacc", "td3"], ["HAAA", "AHAA", "AAAA", "HHAA", "AHHA"], events, [0], trace_events=[])
+    tasks = plan.tasks
+    assert len(tasks) == 120
+    order = {t.key: i for i, t in enumerate(tasks)}
+    by_config = [t.key for t in sorted(tasks, key=lambda t: (t.controller != "cacc", order[t.key]))]
+    for workers, sizes in ((1, [32, 28, 32, 28]), (2, [30, 30, 30, 8, 8, 8, 6])):
+        chunks = make_chunks(tasks, 8, workers)
+        # every task once, in plan order within its configuration; one configuration per chunk
+        assert [t.key for c in chunks for t in c] == by_config
+        assert all(len({(t.controller, t.config_hash) for t in c}) == 1 for c in chunks)
+        # chunk size min(4 B, max(2 B, tasks / (2 workers))); with 2 workers the last runs handed out (at most
+        # 2 * workers * B = 32 of them, whole chunks) go in chunks of B = 8
+        assert [len(c) for c in chunks] == sizes
+    assert [len(c) for c in make_chunks(tasks, 1, 2)] == [1] * 120  # slots 1: every run alone

@@ -44,6 +44,10 @@ def make_chunks(tasks: Sequence[Task], slots: int, workers: int, solo: set[str] 
     (long chunks keep the batch full; shorter ones when there are few tasks per worker, so the workers stay evenly
     loaded); companion windows, the tasks in ``solo``
     (those whose worker died under them once) and everything when ``slots <= 1`` run one per chunk.
+
+    With several workers the last chunks handed out (those holding the final ``2 * workers * slots`` runs of the
+    list) are cut into chunks of ``slots`` runs: the workers run out of work at nearly the same time instead of
+    one of them finishing a long last chunk alone (the pool hands chunks out in list order).
     """
     solo = solo or set()
     groups: dict[tuple[Any, ...], list[Task]] = {}
@@ -55,9 +59,18 @@ def make_chunks(tasks: Sequence[Task], slots: int, workers: int, solo: set[str] 
             groups.setdefault((t.controller, t.controller_options, t.config_hash), []).append(t)
     n_batch = sum(len(g) for g in groups.values())
     size = max(1, min(4 * slots, max(2 * slots, -(-n_batch // (2 * max(workers, 1))))))
+    batched: list[list[Task]] = []
     for g in groups.values():
-        chunks += [g[i:i + size] for i in range(0, len(g), size)]
-    return chunks
+        batched += [g[i:i + size] for i in range(0, len(g), size)]
+    if workers > 1:
+        tail: list[list[Task]] = []
+        budget = 2 * workers * slots
+        while batched and len(batched[-1]) <= budget:
+            last = batched.pop()
+            budget -= len(last)
+            tail = [last[i:i + slots] for i in range(0, len(last), slots)] + tail
+        batched += tail
+    return chunks + batched
 
 
 
