@@ -65,7 +65,7 @@ class WorkerSettings:
     kills it and records its run as failed (None: never)"""
 
 
-_WORKER: dict[str, Any] = {"init": False, "tasks": 0, "backends": {}, "code_version": None}
+_WORKER: dict[str, Any] = {"init": False, "tasks": 0, "backends": {}, "code_version": None, "warm": set()}
 """This process's worker state: set up or not, tasks run, the SUMO backend per config hash, the code version."""
 
 
@@ -197,6 +197,21 @@ def _controller(task: Task) -> Any:
     return controller
 
 
+def _warm_controller(task: Task) -> None:
+    """Build the task's controller once per process and configuration before any of its runs is timed.
+
+    The first build in a process pays one-time imports (torch, to read a policy file: about 1.5 s here) that no
+    later build pays; done here, no run's recorded wall time carries them. A controller that cannot be built
+    fails in its run, which records the error.
+    """
+    key = (task.controller, task.config_hash, task.controller_options)
+    if key in _WORKER["warm"]:
+        return
+    _WORKER["warm"].add(key)
+    with contextlib.suppress(Exception):
+        _controller(task)
+
+
 def _max_steps(task: Task) -> int | None:
     """The task's step limit (a window task stops at its window's end)."""
     max_steps = task.max_steps
@@ -248,6 +263,7 @@ def _failed(task: Task, exc: BaseException) -> dict[str, Any]:
 def _run(task: Task, catch: bool) -> dict[str, Any]:
     """The task's record with its ``info`` (wall times, worker, memory, code version)."""
     _WORKER["tasks"] += 1
+    _warm_controller(task)
     t0 = time.perf_counter()
     run_wall: float | None = None
     try:
@@ -299,6 +315,7 @@ def _run_batch(tasks: list[Task], slots: int, catch: bool) -> Iterator[dict[str,
         errors.append((job.tag, exc))
 
     jobs = [Job(t.event, t.scenario, t.seed, t.max_steps, t) for t in tasks]
+    _warm_controller(tasks[0])  # the chunk's one configuration
     t_last = time.perf_counter()
     try:
         for job, res in run_batch(jobs, lambda j: _controller(j.tag), tasks[0].cfg, slots=slots, emissions=True,
