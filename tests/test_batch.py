@@ -197,16 +197,19 @@ def test_only_the_humans_are_read_back_and_a_speed_sumo_would_change_reads_all(c
         backend.close()
 
 
-def test_akhcfs_decisions_with_the_same_inputs_are_searched_once(monkeypatch):
-    """Scenarios that differ only behind an AV give it the same decision inputs: one search, copied, same runs.
+@pytest.mark.parametrize(("controller", "overrides", "counter"), [
+    ("akhcfs", ["akhcfs.mcts_depth=N"], "searched"), ("hcfs", [], "computed")])
+def test_decisions_with_the_same_inputs_are_made_once(controller: str, overrides: list[str], counter: str,
+                                                      monkeypatch):
+    """Scenarios that differ only behind an AV give it the same decision inputs: one decision, copied, same runs.
 
-    Vehicles behind never act on those in front (SUMO's car following looks ahead only, and so does the AK-HCFS
-    lookahead), so on one event with one seed the 32 AVs of the 15 four-follower scenarios have 15 distinct
+    Vehicles behind never act on those in front (SUMO's car following looks ahead only, and so do the AK-HCFS and
+    HCFS lookaheads), so on one event with one seed the 32 AVs of the 15 four-follower scenarios have 15 distinct
     platoons in front of them (1 + 2 + 4 + 8 prefixes ending in A) at every step.
     """
     import akhcfs_sumo.sim.batch as batch_module
 
-    cfg = build_config("akhcfs", None, ["akhcfs.mcts_depth=N"])
+    cfg = build_config(controller, None, overrides)
     got: dict[bool, Any] = {}
     results: dict[bool, dict[str, RunResult]] = {}
     for share in (True, False):
@@ -218,11 +221,11 @@ def test_akhcfs_decisions_with_the_same_inputs_are_searched_once(monkeypatch):
 
         monkeypatch.setattr(batch_module, "decider_for", spy)
         jobs = [Job(test_events(1)[0], sc, 0, 30) for sc in mixed_scenarios(4)]
-        results[share] = {j.scenario: r for j, r in run_batch(jobs, lambda j: make_controller("akhcfs", cfg), cfg,
+        results[share] = {j.scenario: r for j, r in run_batch(jobs, lambda j: make_controller(controller, cfg), cfg,
                                                                 slots=16)}
     assert all(r.steps == 30 and not r.collision for r in results[True].values())
     n_av = sum(sc.count("A") for sc in mixed_scenarios(4))
-    assert (n_av, got[True].decisions, got[True].searched) == (32, 30 * 32, 30 * 15)
-    assert got[False].decisions == got[False].searched == 30 * 32
+    assert (n_av, got[True].decisions, getattr(got[True], counter)) == (32, 30 * 32, 30 * 15)
+    assert got[False].decisions == getattr(got[False], counter) == 30 * 32
     bad = {sc: same_result(results[True][sc], results[False][sc]) for sc in results[True]}
     assert not any(bad.values()), bad

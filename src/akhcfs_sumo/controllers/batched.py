@@ -90,13 +90,21 @@ def head_speeds(s: BatchArrays, b: int, mode: int, dt: float, out: Any) -> None:
 
 @formula
 def hcfs_all(s: BatchArrays, lp: LookaheadParams, net: ActorNet, work: Any, beta: float, head_mode: int,
-             pred: Any, last: Any) -> None:
-    """HCFS (Eqs. 1-2, Pseudo-code 1) over TD3 and CACC for every AV; ``last[b, i]`` = (a_rl, a_cacc, r_rl, r_cacc)."""
+             pred: Any, last: Any, share: bool, no_seeds: Any, done_b: Any, done_hv: Any) -> int:
+    """HCFS (Eqs. 1-2, Pseudo-code 1) over TD3 and CACC for every AV; ``last[b, i]`` = (a_rl, a_cacc, r_rl, r_cacc).
+
+    An HCFS decision reads the ego and the vehicles in front (TD3's state, CACC, the one-step lookahead) and the
+    head's prediction; with ``share`` an AV with exactly the inputs of one decided before in this call gets its
+    decision copied, as in :func:`akhcfs_all` (``no_seeds``: zeros, HCFS draws nothing). Returns the number of
+    decisions computed.
+    """
     obs = np.zeros(5)
     cand = np.zeros(2)
     r = np.zeros(2)
     hv = np.zeros(1)
     length = lp.platoon.length
+    n_done = np.zeros(done_b.shape[0], dtype=np.int64)
+    computed = 0
     for b in range(s.active.shape[0]):
         if not s.active[b]:
             continue
@@ -104,17 +112,27 @@ def hcfs_all(s: BatchArrays, lp: LookaheadParams, net: ActorNet, work: Any, beta
         for i in range(1, n):
             if not s.is_av[b, i]:
                 continue
+            head_speeds(s, b, head_mode, lp.platoon.idm.dt, hv)
+            src = shared_source(s, b, i, hv, no_seeds, done_b, done_hv, n_done) if share else -1
+            if src >= 0:
+                s.u[b, i] = s.u[src, i]
+                for f in range(4):
+                    last[b, i, f] = last[src, i, f]
+                continue
+            computed += 1
             a_rl = td3_action(s, b, i, length, net, work, obs)
             a_cacc = cacc_acceleration(bumper_gap(s.x[b, i - 1], s.x[b, i], length), s.v[b, i - 1], s.v[b, i],
                                        s.a[b, i], lp.cacc)
             cand[0], cand[1] = a_rl, a_cacc
-            head_speeds(s, b, head_mode, lp.platoon.idm.dt, hv)
             one_step_rewards(s.x[b, :n], s.v[b, :n], s.a[b, :n], s.is_av[b, :n], i, hv, cand, lp, pred, r)
             if r[0] > r[1]:  # Eq. (2): alpha = 0 -> beta = 0
                 s.u[b, i] = a_rl
             else:  # Eq. (2): alpha = 1 -> beta = 0.5; Eq. (1) second branch
                 s.u[b, i] = (1.0 - beta) * a_cacc + beta * a_rl
             last[b, i, 0], last[b, i, 1], last[b, i, 2], last[b, i, 3] = a_rl, a_cacc, r[0], r[1]
+            if share:
+                note_decided(b, i, hv, done_b, done_hv, n_done)
+    return computed
 
 
 @formula
@@ -145,6 +163,30 @@ def same_decision_inputs(s: BatchArrays, b: int, c: int, i: int, hv: Any, hv_c: 
 
 
 @formula
+def shared_source(s: BatchArrays, b: int, i: int, hv: Any, seeds: Any, done_b: Any, done_hv: Any,
+                  n_done: Any) -> int:
+    """The slot whose AV i was decided in this call with exactly the inputs of AV i of slot b, or -1.
+
+    ``done_b[i, :n_done[i]]`` are the slots decided for ego i so far, ``done_hv[i, q]`` their head predictions.
+    """
+    for q in range(n_done[i]):
+        c = done_b[i, q]
+        if same_decision_inputs(s, b, c, i, hv, done_hv[i, q], seeds):
+            return int(c)
+    return -1
+
+
+@formula
+def note_decided(b: int, i: int, hv: Any, done_b: Any, done_hv: Any, n_done: Any) -> None:
+    """Remember that AV i of slot b was decided in this call (for :func:`shared_source`)."""
+    q = n_done[i]
+    done_b[i, q] = b
+    for t in range(hv.shape[0]):
+        done_hv[i, q, t] = hv[t]
+    n_done[i] = q + 1
+
+
+@formula
 def akhcfs_all(s: BatchArrays, lp: LookaheadParams, d: Any, net: ActorNet, seeds: Any, head_mode: int, ws: Any,
                hv: Any, out: Any, share: bool, done_b: Any, done_hv: Any) -> int:
     """One AK-HCFS decision (Eqs. 16-21) for every AV of every active slot; ``out[b, i]`` = the decision record.
@@ -165,13 +207,7 @@ def akhcfs_all(s: BatchArrays, lp: LookaheadParams, d: Any, net: ActorNet, seeds
             if not s.is_av[b, i]:
                 continue
             head_speeds(s, b, head_mode, lp.platoon.idm.dt, hv)
-            src = -1
-            if share:
-                for q in range(n_done[i]):
-                    c = done_b[i, q]
-                    if same_decision_inputs(s, b, c, i, hv, done_hv[i, q], seeds):
-                        src = c
-                        break
+            src = shared_source(s, b, i, hv, seeds, done_b, done_hv, n_done) if share else -1
             if src >= 0:
                 for f in range(out.shape[2]):
                     out[b, i, f] = out[src, i, f]
@@ -183,11 +219,7 @@ def akhcfs_all(s: BatchArrays, lp: LookaheadParams, d: Any, net: ActorNet, seeds
                 out[b, i, f] = ws.out[f]
             s.u[b, i] = ws.out[0]
             if share:
-                q = n_done[i]
-                done_b[i, q] = b
-                for t in range(hv.shape[0]):
-                    done_hv[i, q, t] = hv[t]
-                n_done[i] = q + 1
+                note_decided(b, i, hv, done_b, done_hv, n_done)
     return searched
 
 
@@ -284,11 +316,22 @@ class HCFSDecider(BatchDecider):
         self.lp, self.pred = proto._lp, proto._pred
         self.head_mode = HEAD_MODES.index(proto.cfg.sim.head_prediction)
         self.last = np.zeros((slots, n_vehicles, 4))
+        self.share = True
+        """copy a decision to AVs with exactly the same inputs this step (:func:`hcfs_all`); the same results"""
+        self.no_seeds = np.zeros((slots, n_vehicles), dtype=np.uint64)
+        self.done_b = np.zeros((n_vehicles, slots), dtype=np.int64)
+        self.done_hv = np.zeros((n_vehicles, slots, 1))
+        self.decisions = 0
+        """HCFS decisions made so far (every AV of every step)"""
+        self.computed = 0
+        """of them, the ones computed (the rest were copies of a decision with the same inputs)"""
         self._k = Kernel(hcfs_all)
 
     def decide(self, s: BatchArrays) -> None:
         """HCFS commands of every AV."""
-        self._k(s, self.lp, self.net, self.work, self.beta, self.head_mode, self.pred, self.last)
+        self.computed += int(self._k(s, self.lp, self.net, self.work, self.beta, self.head_mode, self.pred,
+                                     self.last, self.share, self.no_seeds, self.done_b, self.done_hv))
+        self.decisions += int(np.count_nonzero(s.is_av[s.active]))
 
 
 class AKHCFSDecider(BatchDecider):
