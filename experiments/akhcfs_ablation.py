@@ -4,7 +4,8 @@ Runs AK-HCFS with the shipped policy on the train events that policy's training 
 :func:`akhcfs_selection.heldback_events`; never the test split, which is for the final evaluation only:
 :func:`akhcfs_selection.check_not_test`) in all 15 four-follower scenarios for each variant, batched in 2 worker
 processes, and writes ``experiments/results/akhcfs_ablation/ablation.md``, ``ablation.csv`` and ``ablation.json``
-(code version, git HEAD, configurations, events). A variant changes one thing from the paper reading as shipped.
+(code version, git HEAD, configurations, events). A variant changes one thing from the paper reading
+(depth N, set explicitly: the shipped default is depth M).
 This table informs; it chooses nothing (readings are chosen by the pre-registered rule of
 docs/akhcfs_selection.md). Reproduce (about 20 min on 2 cores), from a clean checkout of a committed version:
 ``.venv/bin/python experiments/akhcfs_ablation.py``.
@@ -43,8 +44,11 @@ from akhcfs_sumo.sweep.summary import format_table
 __all__ = ["VARIANTS", "check_not_test", "heldback_events", "main"]
 
 RELATIVE = "akhcfs.r_scale=p_n"
-VARIANTS: dict[str, list[str]] = {
-    "default (paper reading: M=10, R 1e-4..1, full reward, depth N, constant-speed head)": [],
+PAPER_READING = ["akhcfs.mcts_depth=N"]
+"""what makes the shipped defaults the paper reading the variants change one thing of: depth N (the shipped default
+is depth M since the selection of 2026-12-17, docs/akhcfs_selection.md); set explicitly in every variant"""
+_VARIANTS: dict[str, list[str]] = {
+    "paper reading (M=10, R 1e-4..1, full reward, depth N, constant-speed head)": [],
     "M=1": ["akhcfs.horizon=1"],
     "M=5": ["akhcfs.horizon=5"],
     "M=20": ["akhcfs.horizon=20"],
@@ -61,7 +65,10 @@ VARIANTS: dict[str, list[str]] = {
     "head prediction: constant acceleration": ["sim.head_prediction=constant_accel"],
     "head prediction: oracle (reads the recording)": ["sim.head_prediction=oracle"],
 }
-"""variant label -> configuration overrides (each one change from the paper reading as shipped)"""
+VARIANTS: dict[str, list[str]] = {
+    label: ov if any(o.startswith("akhcfs.mcts_depth=") for o in ov) else [*PAPER_READING, *ov]
+    for label, ov in _VARIANTS.items()}
+"""variant label -> configuration overrides (each one change from the paper reading, which is set explicitly)"""
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -63,12 +63,16 @@ SLOTS = 32
 CHUNK = 64
 """runs per worker task (a batch of SLOTS roads refilled)"""
 
-DEPTH = {"N": [], "M": ["akhcfs.mcts_depth=M"]}
-"""tree depth: N (the paper's 'Get state, N', shipped) or M (the maximum step of prediction)"""
-R_SET = {"paper": [], "relative": ["akhcfs.r_scale=p_n", "akhcfs.r_actions=[0.01, 0.1, 1.0, 10.0, 100.0]"]}
-"""MCTS actions: the paper's R in {1e-4 .. 1} (shipped) or R = r P_N, r in {0.01 .. 100} (H = 0.990 .. 0.0099)"""
-HEAD = {"constant_speed": [], "constant_accel": ["sim.head_prediction=constant_accel"]}
-"""head prediction of the lookahead: constant speed (R5, shipped) or constant acceleration (V2V)"""
+DEPTH = {"N": ["akhcfs.mcts_depth=N"], "M": ["akhcfs.mcts_depth=M"]}
+"""tree depth: N (the paper's 'Get state, N') or M (the maximum step of prediction). Every reading of every
+dimension is set explicitly, never left to the shipped default: the defaults follow this selection (depth M since
+2026-12-17), and a candidate that read them would change with them"""
+R_SET = {"paper": ["akhcfs.r_scale=absolute", "akhcfs.r_actions=[0.0001, 0.001, 0.01, 0.1, 1.0]"],
+         "relative": ["akhcfs.r_scale=p_n", "akhcfs.r_actions=[0.01, 0.1, 1.0, 10.0, 100.0]"]}
+"""MCTS actions: the paper's R in {1e-4 .. 1} or R = r P_N, r in {0.01 .. 100} (H = 0.990 .. 0.0099)"""
+HEAD = {"constant_speed": ["sim.head_prediction=constant_speed"],
+        "constant_accel": ["sim.head_prediction=constant_accel"]}
+"""head prediction of the lookahead: constant speed (R5) or constant acceleration (V2V)"""
 
 
 def _candidates() -> dict[str, tuple[dict[str, str], list[str]]]:
@@ -79,7 +83,7 @@ def _candidates() -> dict[str, tuple[dict[str, str], list[str]]]:
 
 
 CANDIDATES = _candidates()
-"""c0 .. c7: the 2 x 2 x 2 readings, c0 the paper reading as shipped (depth N, paper R, constant speed)"""
+"""c0 .. c7: the 2 x 2 x 2 readings, c0 the paper reading (depth N, paper R, constant speed)"""
 PAPER = "c0"
 REFERENCES = {"td3": ("td3", []), "hcfs": ("hcfs", [])}
 """not candidates: the policy alone and HCFS (constant-speed head), for context"""
@@ -133,8 +137,25 @@ class RunSet:
 
     @property
     def key(self) -> str:
-        """File stem of the run set's part file."""
-        return f"{self.phase}__{self.policy}__{self.name}"
+        """File stem of the run set's part file: phase, policy, name and :func:`config_digest` of what it runs.
+
+        A part file is reused only for the same resolved configuration and policy weights: a changed default or a
+        new policy file gets new runs, never the old ones.
+        """
+        return f"{self.phase}__{self.policy}__{self.name}__{config_digest(self)}"
+
+
+def config_digest(rs: RunSet) -> str:
+    """8 hex digits of a run set's resolved configuration, with its policy file by content (sha256), not path."""
+    cfg = run_config(rs).to_dict()
+    pol = dict(cfg.get("policy") or {})
+    path = Path(str(pol.get("path", "")))
+    if not path.is_absolute():
+        path = REPO_ROOT / path
+    pol["path"] = hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else f"missing:{path.name}"
+    cfg["policy"] = pol
+    return hashlib.sha256(json.dumps({"controller": rs.controller, "config": cfg}, sort_keys=True,
+                                     default=str).encode()).hexdigest()[:8]
 
 
 def policy_overrides(policy: str) -> list[str]:

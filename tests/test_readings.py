@@ -261,3 +261,23 @@ def test_scripts_run_on_held_back_train_events_and_refuse_test_events(name: str,
     test_event = next(iter(catalogue.subset("test")))
     with pytest.raises(ValueError, match="test"):
         mod.check_not_test([*events[:2], test_event], catalogue)
+
+
+def test_candidates_and_variants_set_their_readings_explicitly():
+    """Every configuration of the selection and the ablation resolves to the reading it is labelled with, whatever
+    the shipped defaults (which follow the selection); a run set's cache key follows its resolved configuration."""
+    sel, abl = load_script("akhcfs_selection"), load_script("akhcfs_ablation")
+    for name, (labels, overrides) in sel.CANDIDATES.items():
+        cfg = build_config("akhcfs", None, overrides).to_dict()
+        assert cfg["akhcfs"]["mcts_depth"] == labels["depth"], name
+        assert cfg["akhcfs"]["r_scale"] == {"paper": "absolute", "relative": "p_n"}[labels["r_set"]], name
+        assert cfg["sim"]["head_prediction"] == labels["head"], name
+    assert sel.CANDIDATES["c0"][0] == {"depth": "N", "r_set": "paper", "head": "constant_speed"}
+    depths = {label: build_config("akhcfs", None, ov).to_dict()["akhcfs"]["mcts_depth"]
+              for label, ov in abl.VARIANTS.items()}
+    assert depths.pop("MCTS depth M") == "M" and set(depths.values()) == {"N"}
+    c0 = sel.RunSet("c0", "shipped", "akhcfs", tuple(sel.CANDIDATES["c0"][1]))
+    c4 = sel.RunSet("c4", "shipped", "akhcfs", tuple(sel.CANDIDATES["c4"][1]))
+    assert c0.key.startswith("heldback__shipped__c0__") and c0.key == sel.RunSet(*c0.__dict__.values()).key
+    same_as_c4 = sel.RunSet("c0", "shipped", "akhcfs", tuple(sel.CANDIDATES["c4"][1]))
+    assert c0.key.split("__")[-1] != c4.key.split("__")[-1] == same_as_c4.key.split("__")[-1]
