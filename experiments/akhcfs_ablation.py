@@ -110,7 +110,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "min_gap_av": av["min_gap"].min(), "median_run_min_ttc_av": float(np.median(g["av_min_ttc"])),
             "share_N0": g["n_N0"].sum() / n, "share_N1": g["n_N1"].sum() / n, "share_N2plus": g["n_N2plus"].sum() / n,
             "share_H_below_half": g["n_H_below_half"].sum() / searched if searched else 0.0,
-            "wall_core_s": wall[rs.key],
+            "wall_core_s": wall[rs.label],
         })
     tab = pd.DataFrame(table)
     head = git("rev-parse", "HEAD")

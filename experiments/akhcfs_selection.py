@@ -136,13 +136,18 @@ class RunSet:
     """``heldback`` (the rule's runs) or ``stress`` (reported only)"""
 
     @property
+    def label(self) -> str:
+        """``phase__policy__name``: what the tables call the run set."""
+        return f"{self.phase}__{self.policy}__{self.name}"
+
+    @property
     def key(self) -> str:
         """File stem of the run set's part file: phase, policy, name and :func:`config_digest` of what it runs.
 
         A part file is reused only for the same resolved configuration and policy weights: a changed default or a
         new policy file gets new runs, never the old ones.
         """
-        return f"{self.phase}__{self.policy}__{self.name}__{config_digest(self)}"
+        return f"{self.label}__{config_digest(self)}"
 
 
 def config_digest(rs: RunSet) -> str:
@@ -230,7 +235,7 @@ def run_chunk(task: tuple[RunSet, list[tuple[str, str]]]) -> tuple[str, list[dic
 
 def run_sets(sets: Sequence[RunSet], events: dict[str, list[str]], out: Path, workers: int,
              log: Callable[[str], None] = print) -> dict[str, float]:
-    """Run every run set not yet in ``out/runs/`` (``events[phase]`` x 15 scenarios each); their wall seconds.
+    """Run every run set not yet in ``out/runs/`` (``events[phase]`` x 15 scenarios each); wall seconds by label.
 
     Part files ``out/runs/<key>.csv`` (one row per follower) are written as each run set completes; the wall
     seconds (summed over its chunks: core-seconds) go to ``out/runs/<key>.json``.
@@ -261,7 +266,7 @@ def run_sets(sets: Sequence[RunSet], events: dict[str, list[str]], out: Path, wo
                     atomic_write_json(parts / f"{key}.json", {"wall_core_s": round(wall[key], 2)})
                     log(f"{key}: {df['event_id'].nunique()} events, {len(df)} follower rows, "
                         f"{wall[key]:.0f} core-s ({time.perf_counter() - t0:.0f} s elapsed)")
-    return {rs.key: json.loads((parts / f"{rs.key}.json").read_text())["wall_core_s"] for rs in sets}
+    return {rs.label: json.loads((parts / f"{rs.key}.json").read_text())["wall_core_s"] for rs in sets}
 
 
 def load_rows(sets: Sequence[RunSet], out: Path) -> pd.DataFrame:

@@ -278,6 +278,7 @@ def test_candidates_and_variants_set_their_readings_explicitly():
     assert depths.pop("MCTS depth M") == "M" and set(depths.values()) == {"N"}
     c0 = sel.RunSet("c0", "shipped", "akhcfs", tuple(sel.CANDIDATES["c0"][1]))
     c4 = sel.RunSet("c4", "shipped", "akhcfs", tuple(sel.CANDIDATES["c4"][1]))
-    assert c0.key.startswith("heldback__shipped__c0__") and c0.key == sel.RunSet(*c0.__dict__.values()).key
+    assert c0.label == "heldback__shipped__c0" and c0.key.startswith(c0.label + "__")
+    assert c0.key == sel.RunSet(*c0.__dict__.values()).key
     same_as_c4 = sel.RunSet("c0", "shipped", "akhcfs", tuple(sel.CANDIDATES["c4"][1]))
     assert c0.key.split("__")[-1] != c4.key.split("__")[-1] == same_as_c4.key.split("__")[-1]
