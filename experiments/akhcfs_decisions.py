@@ -115,11 +115,16 @@ def run_chunk(task: tuple[str, str, list[tuple[int, str]], int]) -> tuple[str, d
 
 
 def run_policies(files: dict[str, Path], n_events: int, out: Path, workers: int) -> dict[str, dict[str, Any]]:
-    """Every policy not yet in ``out/runs/``; the counts of all of them."""
+    """Every policy not yet in ``out/runs/``; the counts of all of them.
+
+    A policy's counts are kept as ``<name>__<first 12 hex digits of the file's sha256>.json``: a policy file that
+    changes under the same name (a new shipped policy) is run again, never read from the old counts.
+    """
     parts = out / "runs"
     parts.mkdir(parents=True, exist_ok=True)
     pairs = [(i, sc) for i in range(n_events) for sc in mixed_scenarios(4)]
-    todo = [n for n in files if not (parts / f"{n}.json").is_file()]
+    stem = {n: f"{n}__{sha256(files[n])[:12]}" for n in files}
+    todo = [n for n in files if not (parts / f"{stem[n]}.json").is_file()]
     tasks = [(n, str(files[n]), pairs[i: i + CHUNK], n_events) for n in todo for i in range(0, len(pairs), CHUNK)]
     left = {n: sum(1 for t in tasks if t[0] == n) for n in todo}
     acc: dict[str, dict[str, Any]] = {}
@@ -136,11 +141,11 @@ def run_policies(files: dict[str, Path], n_events: int, out: Path, workers: int)
                 left[name] -= 1
                 if left[name] == 0:
                     done = {**a, "N": a["N"].tolist(), "H": a["H"].tolist(), "wall_core_s": round(a["wall_core_s"], 1)}
-                    atomic_write_json(parts / f"{name}.json", done)
+                    atomic_write_json(parts / f"{stem[name]}.json", done)
                     print(f"{name}: {done['runs']} runs, {sum(done['N'])} decisions, {done['collisions']} with a "
                           f"collision, {done['wall_core_s']:.0f} core-s ({time.perf_counter() - t0:.0f} s elapsed)",
                           flush=True)
-    return {n: json.loads((parts / f"{n}.json").read_text()) for n in files}
+    return {n: json.loads((parts / f"{stem[n]}.json").read_text()) for n in files}
 
 
 def table(counts: dict[str, dict[str, Any]]) -> pd.DataFrame:

@@ -49,4 +49,16 @@ def test_one_event_per_policy_counts_every_run_and_decision(tmp_path: Path):
     assert sum(a["H"]) == sum(a["N"][1:]) > 0  # every searched decision has one H
     md = (out / "decisions.md").read_text()
     assert "| s9_best | 15 |" in md and (out / "decisions.png").stat().st_size > 0
+    # the counts are kept by name and file content: a changed file under the same name is run again
+    import hashlib
+
+    digest = hashlib.sha256((pol / "s9_best.pt").read_bytes()).hexdigest()[:12]
+    assert (out / "runs" / f"s9_best__{digest}.json").is_file()
+    shutil.copy(pol / "s9_best.pt", tmp_path / "kept.pt")
+    (pol / "s9_best.pt").write_bytes((pol / "s9_best.pt").read_bytes() + b"\0")  # same weights, other bytes
+    before = set((out / "runs").iterdir())
+    assert dec.main(["--events", "1", "--workers", "1", "--policies", str(pol), "--out", str(out),
+                     "--allow-dirty"]) == 0
+    new = set((out / "runs").iterdir()) - before
+    assert [f.name.split("__")[0] for f in new] == ["s9_best"]
     assert dec.main(["--events", "1", "--policies", str(tmp_path / "none"), "--out", str(out), "--allow-dirty"]) == 2
