@@ -34,13 +34,18 @@ import numpy as np
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from akhcfs_selection import clean_code_version, git, sha256  # the sibling script, on the path set just above
+from akhcfs_selection import (  # the sibling script, on the path set just above
+    clean_code_version,
+    git,
+    repo_relative,
+    sha256,
+)
 
 from akhcfs_sumo.config import Config, build_config
 from akhcfs_sumo.controllers import make_controller
 from akhcfs_sumo.data.events import Event, load_catalogue
 from akhcfs_sumo.io import atomic_write_json, atomic_write_text
-from akhcfs_sumo.paths import CONTROLLERS_DIR, DEFAULT_CATALOGUE, EXPERIMENTS_DIR, REPO_ROOT
+from akhcfs_sumo.paths import CONTROLLERS_DIR, DEFAULT_CATALOGUE, EXPERIMENTS_DIR
 from akhcfs_sumo.provenance import now_iso, versions
 from akhcfs_sumo.scenarios import mixed_scenarios
 from akhcfs_sumo.sim.batch import Job, run_batch
@@ -59,14 +64,6 @@ def policy_files(study_policies: Path) -> dict[str, Path]:
     files = {p.stem: p for p in sorted(study_policies.glob("*.pt")) if not p.stem.startswith("sb3_")}
     files["shipped"] = CONTROLLERS_DIR / "td3_policy.pt"
     return files
-
-
-def repo_relative(arg: str) -> str:
-    """A command-line argument as recorded: a path inside the repository relative to its root, else as given."""
-    p = Path(arg)
-    if p.is_absolute() and p.resolve().is_relative_to(REPO_ROOT):
-        return str(p.resolve().relative_to(REPO_ROOT))
-    return arg
 
 
 def run_config(policy: Path) -> Config:

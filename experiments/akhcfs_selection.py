@@ -516,6 +516,14 @@ def git(*args: str) -> str:
     return r.stdout.strip() if r.returncode == 0 else ""
 
 
+def repo_relative(arg: str) -> str:
+    """A command-line argument as recorded: a path inside the repository relative to its root, else as given."""
+    p = Path(arg)
+    if p.is_absolute() and p.resolve().is_relative_to(REPO_ROOT):
+        return str(p.resolve().relative_to(REPO_ROOT))
+    return arg
+
+
 def sha256(path: Path) -> str:
     """The file's sha256."""
     return hashlib.sha256(path.read_bytes()).hexdigest()
@@ -571,6 +579,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     head = git("rev-parse", "HEAD")
     rule_commit = git("log", "-1", "--format=%H", "--", "docs/akhcfs_selection.md")
     configs = {rs.key: run_config(rs).to_dict() for rs in sets}
+    for c in configs.values():  # policy files inside the repository recorded relative to its root
+        if c.get("policy", {}).get("path"):
+            c["policy"]["path"] = repo_relative(str(c["policy"]["path"]))
     info = {
         "command": " ".join(["experiments/akhcfs_selection.py", *(argv or sys.argv[1:])]),
         "code_version": version, "git_head": head, "rule": "docs/akhcfs_selection.md", "rule_commit": rule_commit,

@@ -282,3 +282,11 @@ def test_candidates_and_variants_set_their_readings_explicitly():
     assert c0.key == sel.RunSet(*c0.__dict__.values()).key
     same_as_c4 = sel.RunSet("c0", "shipped", "akhcfs", tuple(sel.CANDIDATES["c4"][1]))
     assert c0.key.split("__")[-1] != c4.key.split("__")[-1] == same_as_c4.key.split("__")[-1]
+
+
+def test_selection_records_policy_paths_inside_the_repository_relative_to_it():
+    """selection.json's configurations name the weak policy relative to the repository (no machine's path)."""
+    sel = load_script("akhcfs_selection")
+    assert sel.repo_relative(str(sel.WEAK_POLICY.resolve())) == "experiments/results/akhcfs_selection/policies/" \
+        "td3_weak_step_300000.pt"
+    assert sel.repo_relative("/elsewhere/x.pt") == "/elsewhere/x.pt"
