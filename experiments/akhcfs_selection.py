@@ -21,6 +21,7 @@ Runs are kept per configuration in ``<out>/runs/`` (git-ignored): an interrupted
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import itertools
 import json
@@ -150,8 +151,12 @@ class RunSet:
         return f"{self.label}__{config_digest(self)}"
 
 
+@functools.cache
 def config_digest(rs: RunSet) -> str:
-    """8 hex digits of a run set's resolved configuration, with its policy file by content (sha256), not path."""
+    """8 hex digits of a run set's resolved configuration, with its policy file by content (sha256), not path.
+
+    Computed once per run set and process (it builds the configuration and reads the policy file).
+    """
     cfg = run_config(rs).to_dict()
     pol = dict(cfg.get("policy") or {})
     path = Path(str(pol.get("path", "")))

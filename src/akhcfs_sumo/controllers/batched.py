@@ -143,12 +143,12 @@ def same_bits(p: float, q: float) -> bool:
 
 @formula
 def same_decision_inputs(s: BatchArrays, b: int, c: int, i: int, hv: Any, hv_c: Any, seeds: Any) -> bool:
-    """Whether AV i of slot b has exactly the inputs of an AK-HCFS decision that AV i of slot c had this step.
+    """Whether AV i of slot b has exactly the decision inputs that AV i of slot c had this step.
 
-    A decision (:func:`~akhcfs_sumo.controllers.akhcfs.decision.decide`) reads the states of vehicles 0..i (the
-    ego and the vehicles in front: its lookahead predicts those only), which of them are AVs, the head's
-    predicted speeds ``hv`` and its seed; the parameters and the policy are the decider's. Same bits in all of
-    them: the same decision, bit for bit.
+    An AK-HCFS decision (:func:`~akhcfs_sumo.controllers.akhcfs.decision.decide`) or an HCFS one reads the states
+    of vehicles 0..i (the ego and the vehicles in front: the lookaheads predict those only), which of them are
+    AVs, the head's predicted speeds ``hv`` and (AK-HCFS) its seed; the parameters and the policy are the
+    decider's. Same bits in all of them: the same decision, bit for bit.
     """
     if seeds[b, i] != seeds[c, i]:
         return False
@@ -279,6 +279,26 @@ class PerAVDecider(BatchDecider):
         return {"decisions": list(decisions)} if decisions else {}
 
 
+class SharingDecider(BatchDecider):
+    """A compiled decider that copies a decision to AVs with exactly the same inputs in a step (:func:`shared_source`).
+
+    Holds the switch, the scratch space of :func:`shared_source` / :func:`note_decided` and the count of decisions.
+    """
+
+    def __init__(self, slots: int, n_vehicles: int, horizon: int) -> None:
+        super().__init__(slots, n_vehicles)
+        self.share = True
+        """copy a decision to AVs with exactly the same inputs this step; the same results either way"""
+        self.done_b = np.zeros((n_vehicles, slots), dtype=np.int64)
+        self.done_hv = np.zeros((n_vehicles, slots, horizon))
+        self.decisions = 0
+        """decisions made so far (every AV of every step, copies included)"""
+
+    def _count(self, s: BatchArrays) -> None:
+        """Add this step's decisions (every AV of every active slot) to :attr:`decisions`."""
+        self.decisions += int(np.count_nonzero(s.is_av[s.active]))
+
+
 class CACCDecider(BatchDecider):
     """CACC (analytic de/dt) in one compiled call."""
 
@@ -305,24 +325,18 @@ class TD3Decider(BatchDecider):
         self._k(s, self.length, self.net, self.work)
 
 
-class HCFSDecider(BatchDecider):
+class HCFSDecider(SharingDecider):
     """HCFS over the TD3 actor and CACC for every AV in one compiled call."""
 
     def __init__(self, slots: int, n_vehicles: int, proto: HCFSController) -> None:
-        super().__init__(slots, n_vehicles)
+        super().__init__(slots, n_vehicles, 1)
         rl = proto.rl
         assert isinstance(rl, TD3Controller)
         self.net, self.work, self.beta = rl.policy.net, rl._work, float(proto.beta)
         self.lp, self.pred = proto._lp, proto._pred
         self.head_mode = HEAD_MODES.index(proto.cfg.sim.head_prediction)
         self.last = np.zeros((slots, n_vehicles, 4))
-        self.share = True
-        """copy a decision to AVs with exactly the same inputs this step (:func:`hcfs_all`); the same results"""
         self.no_seeds = np.zeros((slots, n_vehicles), dtype=np.uint64)
-        self.done_b = np.zeros((n_vehicles, slots), dtype=np.int64)
-        self.done_hv = np.zeros((n_vehicles, slots, 1))
-        self.decisions = 0
-        """HCFS decisions made so far (every AV of every step)"""
         self.computed = 0
         """of them, the ones computed (the rest were copies of a decision with the same inputs)"""
         self._k = Kernel(hcfs_all)
@@ -331,14 +345,14 @@ class HCFSDecider(BatchDecider):
         """HCFS commands of every AV."""
         self.computed += int(self._k(s, self.lp, self.net, self.work, self.beta, self.head_mode, self.pred,
                                      self.last, self.share, self.no_seeds, self.done_b, self.done_hv))
-        self.decisions += int(np.count_nonzero(s.is_av[s.active]))
+        self._count(s)
 
 
-class AKHCFSDecider(BatchDecider):
+class AKHCFSDecider(SharingDecider):
     """AK-HCFS decisions of every AV in one compiled call (per-decision seeds as the single-AV controller's)."""
 
     def __init__(self, slots: int, n_vehicles: int, proto: AKHCFSController) -> None:
-        super().__init__(slots, n_vehicles)
+        super().__init__(slots, n_vehicles, proto.p.horizon)
         self.lp, self.d, self.net, self.ws = proto._lp, proto._d, proto.policy.net, proto._ws
         self.head_mode = HEAD_MODES.index(proto.cfg.sim.head_prediction)
         self.trace = bool(proto.p.trace_decisions)
@@ -347,12 +361,6 @@ class AKHCFSDecider(BatchDecider):
         self.out = np.zeros((slots, n_vehicles, proto._ws.out.shape[0]))
         self.run_seed = [0] * slots
         self.rows: list[list[tuple[float, ...]]] = [[] for _ in range(slots)]
-        self.share = True
-        """copy a decision to AVs with exactly the same inputs this step (:func:`akhcfs_all`); the same results"""
-        self.done_b = np.zeros((n_vehicles, slots), dtype=np.int64)
-        self.done_hv = np.zeros((n_vehicles, slots, proto.p.horizon))
-        self.decisions = 0
-        """AK-HCFS decisions made so far (every AV of every step)"""
         self.searched = 0
         """of them, the ones searched (the rest were copies of a decision with the same inputs)"""
         self._k = Kernel(akhcfs_all)
@@ -373,7 +381,7 @@ class AKHCFSDecider(BatchDecider):
                 self.seeds[b, i] = mix_seed(seed, k, i)
         self.searched += int(self._k(s, self.lp, self.d, self.net, self.seeds, self.head_mode, self.ws, self.hv,
                                      self.out, self.share, self.done_b, self.done_hv))
-        self.decisions += int(np.count_nonzero(s.is_av[s.active]))
+        self._count(s)
         if self.trace:
             for b in active:
                 k = int(s.k[b])

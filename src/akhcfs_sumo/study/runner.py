@@ -231,8 +231,9 @@ def run_study(settings: StudySettings, out_dir: str | Path, *, workers: int = 2,
     atomic_write_text(out / "spectrum.csv", spectrum.to_csv(index=False, float_format="%.6g"))
     atomic_write_text(out / "rescue.csv", rescue.to_csv(index=False, float_format="%.6g"))
     atomic_write_text(out / "verdict.csv", verdict.to_csv(index=False, float_format="%.6g"))
-    tests = peer_tests(peer) if peer is not None else None
-    if peer is not None and tests is not None:
+    tests = None
+    if peer is not None:
+        tests = peer_tests(peer)
         atomic_write_text(out / "peer.csv", peer.to_csv(index=False, float_format="%.6g"))
         atomic_write_text(out / "peer_tests.csv", tests.to_csv(index=False, float_format="%.6g"))
     else:  # the analysis is this invocation's: no table of a peer it left out
