@@ -84,6 +84,7 @@ def test_default_names_say_the_scope(tmp_path: Path, capsys):
                 "--seeds", "0-2", command="evaluate") == "evaluation_cacc_HAAA_2ev_stress_m5_s0-2"
     assert name("--controllers", "cacc", "--scenarios", "HAAA", "--stress-only",
                 command="evaluate") == "evaluation_cacc_HAAA_stressonly"
+    assert name("--events", "3", "--max-steps", "5", "--no-energy", command="evaluate") == "evaluation_3ev_m5_noenergy"
 
 
 def test_rerun_of_the_same_scope_resumes_and_says_what_it_reused(tmp_path: Path, capsys):
@@ -202,6 +203,10 @@ def test_evaluate_scope_dry_run_refusal_force_and_reused(tmp_path: Path, capsys)
     assert "differs in events: 1 of the 143 events of split test (--events 1) instead of 2 (--events 2)" in line
     line = error_line(capsys, [*EXP, "--events", "2", "--scenario", "HAAA", "--out", str(out)])
     assert "command: akhcfs experiment instead of akhcfs evaluate" in line and "step limit: none instead of 20" in line
+    assert files(out) == before
+    assert "energy" not in json.loads((out / "scope.json").read_text())  # on: scope.json as before the option
+    line = error_line(capsys, [*base, "--events", "2", "--no-energy"])
+    assert "energy: off (--no-energy) instead of on" in line
     assert files(out) == before
     code, stdout, _ = run(capsys, [*base, "--events", "1", "--force"])
     assert code == 0 and "evaluate: 1 of 1 runs finished," in stdout

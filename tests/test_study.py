@@ -88,6 +88,8 @@ def test_training_specs():
     assert StudySettings(quick=True).scope()["scenarios"] == ["HHHA", "AHHH", "AAAA"]
     # the peer is not part of the scope: a folder may gain it, as it may gain seeds
     assert StudySettings(peer=False).scope() == StudySettings(peer_hybrids=True).scope()
+    # energy is: off is another scope, on is the scope of the folders written before the option
+    assert "energy" not in StudySettings().scope() and StudySettings(energy=False).scope()["energy"] is False
     assert train_config(StudySettings(), specs[3]).agent == "sb3" and train_config(StudySettings(), specs[0]).agent \
         == "td3"
     assert at_least_as_good((1, -50.0), (2, -10.0)) and at_least_as_good((1, -10.0), (1, -10.0))

@@ -208,6 +208,31 @@ def test_keys_change_with_config_event_and_steps(cfg):
     assert k != task_key("cacc", "HAAA", ev, 0, "h1", max_steps=10)
     assert k != task_key("cacc", "HAAA", make_event(np.full(50, 11.0), "syn:k"), 0, "h1")
     assert k == task_key("cacc", "HAAA", make_event(np.full(50, 10.0), "syn:k"), 0, "h1")
+    assert k != task_key("cacc", "HAAA", ev, 0, "h1", energy=False)
+    assert k == task_key("cacc", "HAAA", ev, 0, "h1", energy=True)  # the key of the versions before the option
+
+
+@pytest.mark.parametrize("batch", [1, 4], ids=["alone", "batched"])
+def test_no_energy_leaves_every_other_number_the_same(tmp_path, catalogue, batch):
+    evs = list(catalogue.subset("test"))[:2]
+    outs = {}
+    for energy in (True, False):
+        out = tmp_path / f"e{int(energy)}"
+        run_sweep(["cacc", "td3"], ["HAAA", "AHAH"], evs, [0], out, workers=1, progress=False, max_steps=60,
+                  batch_slots=batch, energy=energy)
+        outs[energy] = out
+    on, off = (pd.read_csv(outs[e] / "results.csv") for e in (True, False))
+    energy_cols = [c for c in on.columns if c.startswith(("fuel", "co2"))]
+    assert energy_cols and on[energy_cols].notna().all().all() and (on["fuel_mg"] > 0).all()
+    assert off[energy_cols].isna().all().all()  # not read: empty, not zero
+    pd.testing.assert_frame_equal(on.drop(columns=energy_cols), off.drop(columns=energy_cols))
+    man = json.loads((outs[False] / "sweep.json").read_text())
+    assert man["energy"] is False and json.loads((outs[True] / "sweep.json").read_text())["energy"] is True
+    keys_on = {p.name for p in (outs[True] / "runs").glob("*.json")}
+    keys_off = {p.name for p in (outs[False] / "runs").glob("*.json")}
+    assert len(keys_on) == len(keys_off) == 8 and not keys_on & keys_off
+    assert json.loads(next((outs[False] / "runs").glob("*.json")).read_text())["energy"]["fuel_mg"] == []
+    assert len(json.loads(next((outs[True] / "runs").glob("*.json")).read_text())["energy"]["fuel_mg"]) == 5
 
 
 def evaluate_args(argv: list[str]) -> argparse.Namespace:

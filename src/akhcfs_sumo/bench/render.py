@@ -124,6 +124,8 @@ def _sweep(w: dict[str, Any]) -> list[str]:
                 if batched and "unbatched" in r:
                     if r.get("options_unbatched", r.get("options")) != r.get("options"):
                         c = f"{c} (alone: {_opts(r['options_unbatched'])}; batched: {_opts(r['options'])})"
+                    if r.get("energy") is False:
+                        c = f"{c} (both paths without energy: `--no-energy`)"
                     lines.append(f"| {c} | {r['runs']} | {r['unbatched']['steps_per_s_per_core']:,} | "
                                  f"{r['steps_per_s_per_core']:,} | {r['batched_over_unbatched']} | "
                                  f"{r['runs_per_min']:,} |")
@@ -134,7 +136,8 @@ def _sweep(w: dict[str, Any]) -> list[str]:
         e = w["parallel_efficiency"]
         lines += ["", f"Parallel efficiency ({e['controller']}, {e['runs']} runs): T1 = {e['t1_s']} s, T2 = "
                       f"{e['t2_s']} s, efficiency T1 / (2 T2) = {e['efficiency']} (target >= 0.85)."]
-    for key, what in (("projection", ""), ("projection_fastest", ", AK-HCFS with `mcts_kernel: decided_fast_tanh`")):
+    for key, what in (("projection", ""), ("projection_fastest", ", AK-HCFS with `mcts_kernel: decided_fast_tanh`"),
+                      ("projection_no_energy", ", without energy: `--no-energy`")):
         if key not in w:
             continue
         pj = w[key]

@@ -46,22 +46,22 @@ def _load() -> list[float]:
 
 def _timed_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Sequence[Any], workers: int,
                  max_steps: int | None = None, max_tasks_per_child: int | None = 1000,
-                 batch_slots: int = DEFAULT_SLOTS, controller_options: dict[str, dict[str, Any]] | None = None
-                 ) -> dict[str, Any]:
+                 batch_slots: int = DEFAULT_SLOTS, controller_options: dict[str, dict[str, Any]] | None = None,
+                 energy: bool = True) -> dict[str, Any]:
     """One fresh sweep in a temporary folder: end-to-end seconds and its timings table."""
     with tempfile.TemporaryDirectory(prefix="akhcfs-bench-") as tmp:
         t0 = time.perf_counter()
         df = run_sweep(list(controllers), list(scenarios), list(events), [0], Path(tmp), workers=workers,
                        progress=False, max_steps=max_steps, max_tasks_per_child=max_tasks_per_child,
                        companions=False, trace_events=[], batch_slots=batch_slots,
-                       controller_options=controller_options)
+                       controller_options=controller_options, energy=energy)
         wall = time.perf_counter() - t0
         tim = pd.read_csv(Path(tmp) / "timings.csv")
     return {"wall_s": wall, "timings": tim, "summary": df.attrs["summary"]}
 
 
 def _warm_up(controllers: Sequence[str], events: Sequence[Any], batch_slots: int,
-             controller_options: dict[str, dict[str, Any]] | None = None) -> None:
+             controller_options: dict[str, dict[str, Any]] | None = None, energy: bool = True) -> None:
     """A few short runs of the same configuration first, so that numba's disk cache holds every compiled kernel.
 
     A timed sweep's workers then load the kernels instead of compiling them (a fresh checkout, as in CI or a new
@@ -69,18 +69,22 @@ def _warm_up(controllers: Sequence[str], events: Sequence[Any], batch_slots: int
     counted as run time).
     """
     _timed_sweep(controllers, mixed_scenarios(4)[:2], list(events)[:1], workers=1, max_steps=20,
-                 batch_slots=batch_slots, controller_options=controller_options)
+                 batch_slots=batch_slots, controller_options=controller_options, energy=energy)
 
 
-THROUGHPUT_CASES: dict[str, tuple[str, dict[str, Any], dict[str, Any] | None]] = {
-    "cacc": ("cacc", {}, None), "td3": ("td3", {}, None), "hcfs": ("hcfs", {}, None), "akhcfs": ("akhcfs", {}, None),
-    "akhcfs_depth_N": ("akhcfs", {"mcts_depth": "N"}, None),
-    "akhcfs_fastest": ("akhcfs", {"mcts_kernel": "decided_fast_tanh"}, {"mcts_kernel": "reference"}),
+THROUGHPUT_CASES: dict[str, tuple[str, dict[str, Any], dict[str, Any] | None, bool]] = {
+    "cacc": ("cacc", {}, None, True), "td3": ("td3", {}, None, True), "hcfs": ("hcfs", {}, None, True),
+    "akhcfs": ("akhcfs", {}, None, True),
+    "akhcfs_depth_N": ("akhcfs", {"mcts_depth": "N"}, None, True),
+    "akhcfs_fastest": ("akhcfs", {"mcts_kernel": "decided_fast_tanh"}, {"mcts_kernel": "reference"}, True),
+    "cacc_no_energy": ("cacc", {}, None, False), "td3_no_energy": ("td3", {}, None, False),
+    "hcfs_no_energy": ("hcfs", {}, None, False), "akhcfs_no_energy": ("akhcfs", {}, None, False),
 }
 """what the throughput benchmark measures: a label, the controller, its options batched and, where they differ, its
-options unbatched. ``akhcfs_fastest`` is the path before issue 13 against the fastest one: AK-HCFS at depth M with
-Pseudo-code 4 as written (``mcts_kernel: reference``), every run alone, against ``decided_fast_tanh`` batched (the
-same chosen R on every decision tested: ``tests/test_mcts_fast.py``)"""
+options unbatched, and whether the runs read SUMO's fuel and CO2 (both paths alike; ``--no-energy`` when not).
+``akhcfs_fastest`` is the path before issue 13 against the fastest one: AK-HCFS at depth M with Pseudo-code 4 as
+written (``mcts_kernel: reference``), every run alone, against ``decided_fast_tanh`` batched (the same chosen R on
+every decision tested: ``tests/test_mcts_fast.py``)"""
 
 
 def _throughput(tim: pd.DataFrame, wall: float) -> dict[str, Any]:
@@ -112,7 +116,7 @@ def bench_throughput(controllers: Sequence[str] = ("cacc", "td3", "hcfs"), n_eve
     out: dict[str, Any] = {"events": len(evs), "events_akhcfs": len(slow), "scenarios": len(scs), "workers": 1,
                            "batch_slots": batch_slots, "load_before": _load()}
     for label in controllers:
-        c, opts, alone_opts = THROUGHPUT_CASES.get(label, (label, {}, None))
+        c, opts, alone_opts, energy = THROUGHPUT_CASES.get(label, (label, {}, None, True))
         if c not in available():
             out[label] = {"skipped": "not registered"}
             continue
@@ -120,12 +124,13 @@ def bench_throughput(controllers: Sequence[str] = ("cacc", "td3", "hcfs"), n_eve
         alone = opts if alone_opts is None else alone_opts
         res = {}
         for mode, slots, o in (("unbatched", 1, alone), ("batched", batch_slots, opts)):
-            _warm_up([c], e, slots, {c: o} if o else None)
-            r = _timed_sweep([c], scs, e, workers=1, batch_slots=slots, controller_options={c: o} if o else None)
+            _warm_up([c], e, slots, {c: o} if o else None, energy)
+            r = _timed_sweep([c], scs, e, workers=1, batch_slots=slots, controller_options={c: o} if o else None,
+                             energy=energy)
             res[mode] = _throughput(r["timings"], r["wall_s"])
         u, b = res["unbatched"]["steps_per_s_per_core"], res["batched"]["steps_per_s_per_core"]
         out[label] = {**res["batched"], "unbatched": res["unbatched"], "options": opts, "options_unbatched": alone,
-                      "batched_over_unbatched": round(b / u, 2) if u and b else None}
+                      "energy": energy, "batched_over_unbatched": round(b / u, 2) if u and b else None}
     out["load_after"] = _load()
     return out
 
@@ -211,10 +216,12 @@ def run_all(quick: bool = False) -> dict[str, Any]:
     """Every sweep benchmark and the paper-scale projection.
 
     Full: throughput unbatched and batched on 10 test events x 15 scenarios per controller (AK-HCFS at its default
-    depth M, at depth N and with the fastest kernel against the reference: 2 events), parallel efficiency on 60 x 15
+    depth M, at depth N and with the fastest kernel against the reference: 2 events; each of the four also without
+    energy, ``--no-energy``), parallel efficiency on 60 x 15
     runs each of HCFS and AK-HCFS (a sweep long
     enough that the workers' start-up does not dominate, as at paper scale), memory over 1000 runs (checkpoints 100
-    and 1000); the projection also with AK-HCFS's fastest kernel (``projection_fastest``).
+    and 1000); the projection also with AK-HCFS's fastest kernel (``projection_fastest``) and without energy
+    (``projection_no_energy``).
     ``quick`` (a smoke run, seconds per benchmark): 1 event x 15 scenarios, 2 x 15 runs, memory over 150 runs
     (checkpoints 100 and 150).
     """
@@ -228,4 +235,7 @@ def run_all(quick: bool = False) -> dict[str, Any]:
     fastest = thr.get("akhcfs_fastest")
     if isinstance(fastest, dict) and fastest.get("steps_per_s_per_core"):  # AK-HCFS with its fastest kernel
         out["projection_fastest"] = project_paper_scale({**thr, "akhcfs": fastest}, eff["efficiency"], workers=2)
+    no_energy = {c: thr.get(f"{c}_no_energy") for c in ("cacc", "td3", "hcfs", "akhcfs")}
+    if all(isinstance(v, dict) and v.get("steps_per_s_per_core") for v in no_energy.values()):
+        out["projection_no_energy"] = project_paper_scale(no_energy, eff["efficiency"], workers=2)
     return out

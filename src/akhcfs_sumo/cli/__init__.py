@@ -222,6 +222,9 @@ def add_evaluate_parser(sub: Any) -> argparse.ArgumentParser:
     e.add_argument("--dry-run", action="store_true",
                    help="print the plan (runs, how many are done already, the folder, the scope) and exit")
     e.add_argument("--max-steps", type=int, default=None, help="stop every run after N steps (smoke tests)")
+    e.add_argument("--no-energy", action="store_true",
+                   help="do not read SUMO's fuel and CO2 (the energy metrics are left empty; every other number is "
+                        "the same; a CACC or TD3 sweep runs about 1.4-1.6x faster batched)")
     e.add_argument("--max-tasks-per-child", type=int, default=1000, help="recycle a worker after N runs (0: never)")
     e.add_argument("--no-retry-failed", action="store_true", help="do not retry runs an earlier sweep recorded "
                                                                    "as failed")
@@ -267,6 +270,8 @@ def add_study_parser(sub: Any) -> argparse.ArgumentParser:
                     help="leave out the Stable-Baselines3 peer (sb3_s<seed> trainings, their sweeps and peer.csv)")
     st.add_argument("--peer-hybrids", action="store_true",
                     help="run HCFS and AK-HCFS with the peer's policies too (default: TD3 alone with them)")
+    st.add_argument("--no-energy", action="store_true",
+                    help="the sweeps read no fuel and CO2 (the study uses no energy metric; part of the scope)")
     st.add_argument("--no-progress", action="store_true", help="no progress bars (the phase lines stay)")
     st.set_defaults(func=Command("study"))
     return st

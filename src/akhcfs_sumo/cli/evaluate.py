@@ -107,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
         events += stress_events(cfgs[controllers[0]].sim.dt)
         data_info["stress"] = True
     plan = plan_sweep(controllers, scenarios, events, seeds, cfg_for=cfgs.__getitem__, plugins=args.plugin,
-                      max_steps=args.max_steps)
+                      max_steps=args.max_steps, energy=not args.no_energy)
     scope = plan_scope(plan, "evaluate", **data_scope)
     base = "_".join(["evaluation"] + (["-".join(plan.controllers)] if plan.controllers != DEFAULT_CONTROLLERS else [])
                     + ([scenario_label(plan.scenarios)] if plan.scenarios != mixed_scenarios(4) else []))
@@ -130,7 +130,8 @@ def run(args: argparse.Namespace) -> int:
                    cfg_for=cfgs.__getitem__, progress=not args.no_progress, plugins=args.plugin,
                    max_steps=args.max_steps, retry_failed=retry_failed,
                    max_tasks_per_child=args.max_tasks_per_child or None, companions=not args.no_cases,
-                   data_info=data_info, batch_slots=args.batch, run_timeout_s=args.run_timeout or None)
+                   data_info=data_info, batch_slots=args.batch, run_timeout_s=args.run_timeout or None,
+                   energy=not args.no_energy)
     s = df.attrs["summary"]
     reused = f" ({s['n_resumed']} reused from {out}, {s['n_tasks'] - s['n_resumed']} run now)" if s["n_resumed"] else ""
     print(f"\nevaluate: {s['n_ok']} of {s['n_tasks']} runs finished{reused}, "

@@ -28,7 +28,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--peer-hybrids runs the hybrids with the peer's policies: it cannot go with --no-peer")
     seeds = args.seeds if args.seeds is not None else (QUICK_SEEDS if args.quick else DEFAULT_SEEDS)
     settings = StudySettings(seeds=tuple(parse_seeds(seeds)), quick=args.quick, steps=args.steps,
-                             delay_seed=args.delay_seed, peer=not args.no_peer, peer_hybrids=args.peer_hybrids)
+                             delay_seed=args.delay_seed, peer=not args.no_peer, peer_hybrids=args.peer_hybrids,
+                             energy=not args.no_energy)
     out = args.out or str(RESULTS_DIR / ("study_quick" if args.quick else "study"))
     info = run_study(settings, out, workers=args.workers, backend=args.backend, batch=args.batch,
                      progress=not args.no_progress)

@@ -386,6 +386,9 @@ def _energy(rd: ReportData) -> list[str]:
     data, ctl, scs, energy = rd.tables, rd.controllers, rd.scenarios, rd.energy
     L: list[str] = []
     ec = next((x for x in data["runs"].get("emission_class", []) if isinstance(x, str) and x), "")
+    if rd.manifest.get("energy") is False:
+        return ["## Beyond the paper: energy", "",
+                "Not recorded: the sweep ran with `--no-energy` (SUMO's fuel and CO2 were not read).", ""]
     L += ["## Beyond the paper: energy", "",
           f"SUMO's emission model ({ec or 'the vTypes default'}) integrated over each run; per vehicle-km = total "
           "mg over total m (= g/km). Runs that end in a collision count up to the contact.", "",

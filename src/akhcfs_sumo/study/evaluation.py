@@ -42,11 +42,12 @@ def policy_overrides(path: Path) -> list[str]:
 
 def sweep(controllers: Sequence[str], cfg_for: Callable[[str], Config], events: Sequence[Event],
           scenarios: Sequence[str], out_dir: Path, *, workers: int, backend: str, batch: int = DEFAULT_SLOTS,
-          progress: bool = True, data_info: dict[str, Any] | None = None) -> dict[str, Any]:
+          progress: bool = True, data_info: dict[str, Any] | None = None, energy: bool = True) -> dict[str, Any]:
     """One resumable sweep of ``controllers``; its summary (``run_sweep``'s) plus this call's wall time."""
     t0 = time.perf_counter()
     df = run_sweep(list(controllers), list(scenarios), list(events), [0], out_dir, workers=workers, backend=backend,
-                   cfg_for=cfg_for, progress=progress, companions=False, batch_slots=batch, data_info=data_info)
+                   cfg_for=cfg_for, progress=progress, companions=False, batch_slots=batch, data_info=data_info,
+                   energy=energy)
     return {**df.attrs["summary"], "call_wall_s": round(time.perf_counter() - t0, 2)}
 
 

@@ -94,6 +94,9 @@ class StudySettings:
     scope: a folder may gain the peer later, as it may gain seeds)"""
     peer_hybrids: bool = False
     """run HCFS and AK-HCFS with the peer's policies too (default: TD3 alone)"""
+    energy: bool = True
+    """the sweeps read SUMO's fuel and CO2 (the study reads no energy metric: ``--no-energy`` saves their cost;
+    part of the scope when off, so a folder of either kind is continued only with the same setting)"""
 
     def train_overrides(self) -> list[str]:
         """Overrides applied to every training (quick schedule, ``steps``)."""
@@ -112,8 +115,11 @@ class StudySettings:
 
         The seeds and the peer (:attr:`peer`, :attr:`peer_hybrids`) may be added to a folder; nothing else may change.
         """
-        return {"quick": self.quick, "steps": self.steps, "train_config": Path(self.train_config).name,
-                "n_events": self.n_events(), "scenarios": self.scenarios()}
+        scope = {"quick": self.quick, "steps": self.steps, "train_config": Path(self.train_config).name,
+                 "n_events": self.n_events(), "scenarios": self.scenarios()}
+        if not self.energy:  # only then: the scope of a study with energy is that of the versions before the option
+            scope["energy"] = False
+        return scope
 
 
 @dataclass(frozen=True)

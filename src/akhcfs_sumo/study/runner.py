@@ -203,6 +203,7 @@ def run_study(settings: StudySettings, out_dir: str | Path, *, workers: int = 2,
 
     t = time.perf_counter()
     kw: dict[str, Any] = {"workers": workers, "backend": backend, "batch": batch, "progress": progress,
+                          "energy": settings.energy,
                           "data_info": {"data": data or "data/catalogue", "data_version": cat.data_version,
                                         "split": "test", "n_events_selected": len(events)}}
     n_sweeps = len(distinct) + len(CACC_RUNS)

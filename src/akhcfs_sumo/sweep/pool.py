@@ -40,10 +40,10 @@ BACKENDS = ("process", "ray")
 def make_chunks(tasks: Sequence[Task], slots: int, workers: int, solo: set[str] | None = None) -> list[list[Task]]:
     """Split tasks into the units a worker runs at once: batches of one controller configuration, or single tasks.
 
-    Runs of the same controller, options and configuration go together in chunks of ``2 * slots`` to ``4 * slots``
-    (long chunks keep the batch full; shorter ones when there are few tasks per worker, so the workers stay evenly
-    loaded); companion windows, the tasks in ``solo``
-    (those whose worker died under them once) and everything when ``slots <= 1`` run one per chunk.
+    Runs of the same controller, options, configuration and energy setting go together in chunks of ``2 * slots``
+    to ``4 * slots`` (long chunks keep the batch full; shorter ones when there are few tasks per worker, so the
+    workers stay evenly loaded); companion windows, the tasks in ``solo`` (those whose worker died
+    under them once) and everything when ``slots <= 1`` run one per chunk.
 
     With several workers the last chunks handed out (those holding the final ``2 * workers * slots`` runs of the
     list) are cut into chunks of ``slots`` runs: the workers run out of work at nearly the same time instead of
@@ -56,7 +56,7 @@ def make_chunks(tasks: Sequence[Task], slots: int, workers: int, solo: set[str] 
         if slots <= 1 or not batchable(t) or t.key in solo:
             chunks.append([t])
         else:
-            groups.setdefault((t.controller, t.controller_options, t.config_hash), []).append(t)
+            groups.setdefault((t.controller, t.controller_options, t.config_hash, t.energy), []).append(t)
     n_batch = sum(len(g) for g in groups.values())
     size = max(1, min(4 * slots, max(2 * slots, -(-n_batch // (2 * max(workers, 1))))))
     batched: list[list[Task]] = []

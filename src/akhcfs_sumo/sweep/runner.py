@@ -76,8 +76,8 @@ def run_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Sequ
               max_steps: int | None = None, retry_failed: bool = True, max_tasks_per_child: int | None = 1000,
               max_attempts: int = 3, companions: bool = True, max_cases_per_controller: int = 20,
               trace_events: Sequence[str] | None = None, data_info: dict[str, Any] | None = None,
-              poll_s: float = 1.0, batch_slots: int = DEFAULT_SLOTS, run_timeout_s: float | None = 600.0
-              ) -> pd.DataFrame:
+              poll_s: float = 1.0, batch_slots: int = DEFAULT_SLOTS, run_timeout_s: float | None = 600.0,
+              energy: bool = True) -> pd.DataFrame:
     """Run every (controller, scenario, event, seed) not yet done; write the records and the tables.
 
     Args:
@@ -106,6 +106,9 @@ def run_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Sequ
             every run alone). Results are the same either way.
         run_timeout_s: a worker none of whose runs finishes for this long (times the runs it steps together) is
             stopped, its run recorded as failed ("timed out"), and the sweep goes on (None: wait for ever).
+        energy: read SUMO's fuel and CO2 of every vehicle every step (the energy metrics). Off, those metrics are
+            NaN and everything else is the same, bit for bit; the reads are most of a batched CACC or TD3 step's
+            libsumo calls (benchmarks/RESULTS.md). Part of every run's key.
 
     Returns:
         the per-follower results table (the content of ``results.csv``), with the sweep's summary in
@@ -118,7 +121,7 @@ def run_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Sequ
     if not isinstance(workers, int) or workers < 1:
         raise SweepError(f"workers must be an integer >= 1, got {workers!r}")
     plan = plan_sweep(controllers, scenarios, events, seeds, cfg_for=cfg_for, controller_options=controller_options,
-                      plugins=plugins, max_steps=max_steps, trace_events=trace_events)
+                      plugins=plugins, max_steps=max_steps, trace_events=trace_events, energy=energy)
     out = Path(out_dir)
     check_writable(out)
     store = RecordStore(out)
@@ -137,7 +140,7 @@ def run_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Sequ
         "n_ngsim_events": plan.n_ngsim_events, "n_stress_events": len(plan.events) - plan.n_ngsim_events,
         "event_ids": [e.event_id for e in plan.events], "data": dict(data_info or {}), "max_steps": max_steps,
         "case2": plan.case2, "trace_events": plan.trace_events, "backend": backend, "workers": workers,
-        "batch_slots": batch_slots, "run_timeout_s": run_timeout_s,
+        "batch_slots": batch_slots, "run_timeout_s": run_timeout_s, "energy": energy,
         "max_tasks_per_child": max_tasks_per_child,
         "ray_address": os.environ.get("RAY_ADDRESS") if backend == "ray" else None, "plugins": list(plugins),
         "code_version": code_version(), "versions": versions(), "machine": machine(), "n_tasks": len(plan.tasks),

@@ -23,6 +23,7 @@ catalogue with the default configuration and seed 0; any other scope adds suffix
   by id (``--event-id``, the hash of the ids);
 * ``_stress`` / ``_stressonly``: with (only) the stress events (``akhcfs evaluate --stress``, ``--stress-only``);
 * ``_m<N>``: every run stopped after N steps (``akhcfs evaluate --max-steps``);
+* ``_noenergy``: no fuel and CO2 read (``akhcfs evaluate --no-energy``);
 * ``_cfg<hash>``: a configuration other than the defaults (``--set``, ``--config``), the hash of the changed keys
   and their values;
 * ``_opt<hash>``: controller options (``--controller-set``);
@@ -188,6 +189,8 @@ class Scope:
     """per controller, the keyword options of ``make_controller``"""
     max_steps: int | None = None
     """every run stops after this many steps (None: whole events)"""
+    energy: bool = True
+    """runs read SUMO's fuel and CO2 (``--no-energy``: False)"""
     legacy: str | None = field(default=None, compare=False)
     """for a folder written before ``scope.json``: the file the scope was read from"""
 
@@ -195,6 +198,8 @@ class Scope:
         """The content of :data:`SCOPE_FILE`."""
         d = {"schema": SCHEMA, **asdict(self)}
         d.pop("legacy")
+        if d["energy"]:  # recorded only when off: a folder's scope.json is that of the versions before the option
+            d.pop("energy")
         return dict(_plain(d))
 
     @classmethod
@@ -281,6 +286,8 @@ class Scope:
             text += f", controller options {self.options_text()}"
         if self.max_steps is not None:
             text += f", at most {self.max_steps} steps a run"
+        if not self.energy:
+            text += ", no energy"
         return text
 
 
@@ -310,7 +317,8 @@ def plan_scope(plan: Plan, command: str, *, data: str, data_version: str | None,
                  has_split=has_split, split_events=split_events, selection=selection,
                  event_ids=[e.event_id for e in plan.events],
                  events_digest=short_hash([event_digest(e) for e in plan.events], 16),
-                 config_changes=_plain(changes), controller_options=_plain(plan.options), max_steps=plan.max_steps)
+                 config_changes=_plain(changes), controller_options=_plain(plan.options), max_steps=plan.max_steps,
+                 energy=plan.energy)
 
 
 def scoped_name(base: str, scope: Scope) -> str:
@@ -331,6 +339,8 @@ def scoped_name(base: str, scope: Scope) -> str:
         parts.append("stress" if scope.n_recorded else "stressonly")
     if scope.max_steps is not None:
         parts.append(f"m{scope.max_steps}")
+    if not scope.energy:
+        parts.append("noenergy")
     changes = scope.merged_changes()
     if changes:
         parts.append(f"cfg{short_hash(changes)}")
@@ -386,7 +396,7 @@ def _legacy_scope(m: dict[str, Any], name: str) -> Scope | None:
                          config_hash=dict(m["config_hash"]), n_events=len(ids),
                          n_stress=sum(1 for i in ids if is_stress(i)), event_ids=ids,
                          controller_options=_plain(m.get("controller_options") or {}), max_steps=m.get("max_steps"),
-                         legacy=name)
+                         energy=bool(m.get("energy", True)), legacy=name)
     except (KeyError, TypeError, ValueError, AttributeError):
         return None
     return None
@@ -436,6 +446,8 @@ def differences(old: Scope, new: Scope) -> list[str]:
     if old.legacy is None or old.command == "evaluate":
         diff("step limit", old.max_steps or 0, new.max_steps or 0, str(old.max_steps or "none"),
              str(new.max_steps or "none"))
+    diff("energy", old.energy, new.energy, "on" if old.energy else "off (--no-energy)",
+         "on" if new.energy else "off (--no-energy)")
     return out
 
 

@@ -49,6 +49,7 @@ class Task:
         seed: the run's seed.
         max_steps: stop after this many steps (None: the whole event).
         keep_trace: store the head's and the last follower's speed traces (the Case-2 event).
+        energy: read SUMO's fuel and CO2 every step (the energy metrics; without, they are NaN).
         stress: compute the full-braking avoidability of every follower (stress events).
         window: for ``mode = "window"``: ``{"start", "end", "vehicles", "of"}`` (rows, vehicle indices, source key).
 
@@ -67,6 +68,7 @@ class Task:
     keep_trace: bool = False
     stress: bool = False
     window: dict[str, Any] | None = None
+    energy: bool = True
 
 
 @dataclass(frozen=True)
@@ -99,6 +101,8 @@ class Plan:
     """events whose runs keep the head's and last follower's speed traces (sorted)"""
     tasks: list[Task]
     """the runs, in the order seed, event, scenario, controller"""
+    energy: bool = True
+    """runs read SUMO's fuel and CO2 (the energy metrics; part of the key when off)"""
 
 
 def import_plugins(modules: Iterable[str]) -> None:
@@ -127,11 +131,17 @@ def run_key(controller: str, scenario: str, event_id: str, seed: int, cfg_hash: 
 
 
 def task_key(controller: str, scenario: str, event: Event, seed: int, chash: str, max_steps: int | None = None,
-             window: dict[str, Any] | None = None) -> str:
-    """The record key of a task (see :func:`run_key`), folding in the event's content hash and the options."""
+             window: dict[str, Any] | None = None, energy: bool = True) -> str:
+    """The record key of a task (see :func:`run_key`), folding in the event's content hash and the options.
+
+    A run without energy (``energy`` False: no fuel and CO2 read) has its own key; with energy the key is that of
+    the versions before the option existed.
+    """
     tag = f"{chash}.{event_digest(event)}"
     if max_steps is not None:
         tag += f".m{int(max_steps)}"
+    if not energy:
+        tag += ".noenergy"
     if window is not None:
         tag += f".w{window['start']}-{window['end']}-{'_'.join(str(v) for v in window['vehicles'])}"
     return run_key(controller, scenario, event.event_id, seed, tag)
@@ -168,7 +178,7 @@ def default_cfg_for(controller: str) -> Config:
 def plan_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Sequence[Event], seeds: Sequence[int],
                *, cfg_for: Callable[[str], Config] | None = None,
                controller_options: dict[str, dict[str, Any]] | None = None, plugins: Sequence[str] = (),
-               max_steps: int | None = None, trace_events: Sequence[str] | None = None) -> Plan:
+               max_steps: int | None = None, trace_events: Sequence[str] | None = None, energy: bool = True) -> Plan:
     """Validate a sweep and list its runs; raises a :class:`~akhcfs_sumo.errors.UserError` and writes nothing.
 
     Args:
@@ -181,6 +191,8 @@ def plan_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Seq
         plugins: modules imported first (e.g. registering extra controllers).
         max_steps: stop every run after this many steps (part of the key).
         trace_events: events whose runs keep speed traces (default: the Case-2 event of the recorded events).
+        energy: runs read SUMO's fuel and CO2 every step (off: the energy metrics are NaN, everything else is the
+            same, bit for bit; part of the key).
 
     Returns:
         the :class:`Plan`.
@@ -236,14 +248,15 @@ def plan_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Seq
         for ev in events:
             for sc in scs:
                 for c in ctl_names:
-                    key = task_key(c, sc, ev, seed, chash[c], max_steps)
+                    key = task_key(c, sc, ev, seed, chash[c], max_steps, energy=energy)
                     tasks.append(Task(key, "run", c, tuple(sorted(options[c].items())), cfgs[c], chash[c], sc, ev,
-                                      seed, max_steps, ev.event_id in keep, is_stress(ev.event_id)))
+                                      seed, max_steps, ev.event_id in keep, is_stress(ev.event_id),
+                                      energy=energy))
     keys = [t.key for t in tasks]
     if len(set(keys)) != len(keys):
         raise SweepError("two tasks have the same key (controller names differing only in case?)")
     return Plan(ctl_names, scs, list(events), seed_list, cfgs, chash, describe, options, max_steps, len(ngsim), case2,
-                sorted(keep), tasks)
+                sorted(keep), tasks, energy)
 
 
 def companion_tasks(plan: Plan, read_run: Callable[[Task], dict[str, Any] | None],
@@ -271,10 +284,11 @@ def companion_tasks(plan: Plan, read_run: Callable[[Task], dict[str, Any] | None
             if c == t.controller:
                 continue
             key = task_key(c, t.scenario, t.event, t.seed, plan.config_hash[c], t.max_steps,
-                           {k: spec[k] for k in ("start", "end", "vehicles")})
+                           {k: spec[k] for k in ("start", "end", "vehicles")}, energy=plan.energy)
             if key in seen:
                 continue
             seen.add(key)
             out.append(Task(key, "window", c, tuple(sorted(plan.options[c].items())), plan.cfgs[c],
-                            plan.config_hash[c], t.scenario, t.event, t.seed, t.max_steps, window=spec))
+                            plan.config_hash[c], t.scenario, t.event, t.seed, t.max_steps, window=spec,
+                            energy=plan.energy))
     return out

@@ -169,13 +169,13 @@ def seed_globals(seed: int) -> None:
     seed_torch(seed)
 
 
-def _backend_for(cfg: Config) -> Backend:
-    """This process's SUMO backend for ``cfg`` (emissions on): one libsumo simulation per process, reloaded per run."""
-    h = config_hash(cfg)
+def _backend_for(cfg: Config, energy: bool = True) -> Backend:
+    """This process's SUMO backend for ``cfg``, reading fuel and CO2 with ``energy`` (one simulation, reloaded)."""
+    h = (config_hash(cfg), energy)
     cache = _WORKER["backends"]
     if h not in cache:
         cache.clear()  # the simulation is reloaded with the new configuration at the next reset
-        cache[h] = make_backend("sumo", cfg, emissions=True)
+        cache[h] = make_backend("sumo", cfg, emissions=energy)
     backend: Backend = cache[h]
     return backend
 
@@ -223,7 +223,7 @@ def _max_steps(task: Task) -> int | None:
 def _compute(task: Task) -> tuple[dict[str, Any], float]:
     """The run itself and everything computed from its trace: (the record, the run's wall time [s])."""
     controller = _controller(task)
-    backend = _backend_for(task.cfg)
+    backend = _backend_for(task.cfg, task.energy)
     res = run_event(task.event, task.scenario, controller, task.cfg, seed=task.seed, backend=backend,
                     road=road_length(), max_steps=_max_steps(task))
     return _record_of(task, res), res.wall_s
@@ -318,7 +318,8 @@ def _run_batch(tasks: list[Task], slots: int, catch: bool) -> Iterator[dict[str,
     _warm_controller(tasks[0])  # the chunk's one configuration
     t_last = time.perf_counter()
     try:
-        for job, res in run_batch(jobs, lambda j: _controller(j.tag), tasks[0].cfg, slots=slots, emissions=True,
+        for job, res in run_batch(jobs, lambda j: _controller(j.tag), tasks[0].cfg, slots=slots,
+                                  emissions=tasks[0].energy,
                                   on_error=on_error):
             task = job.tag
             _WORKER["tasks"] += 1
