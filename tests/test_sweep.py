@@ -549,12 +549,18 @@ def test_chunks_keep_one_configuration_and_end_in_short_chunks():
     assert len(tasks) == 120
     order = {t.key: i for i, t in enumerate(tasks)}
     by_config = [t.key for t in sorted(tasks, key=lambda t: (t.controller != "cacc", order[t.key]))]
-    for workers, sizes in ((1, [32, 28, 32, 28]), (2, [30, 30, 30, 8, 8, 8, 6])):
+    for workers, sizes in ((1, [32, 28, 32, 28]), (2, [30, 30, 28, 8, 8, 8, 8])):
         chunks = make_chunks(tasks, 8, workers)
         # every task once, in plan order within its configuration; one configuration per chunk
         assert [t.key for c in chunks for t in c] == by_config
         assert all(len({(t.controller, t.config_hash) for t in c}) == 1 for c in chunks)
-        # chunk size min(4 B, max(2 B, tasks / (2 workers))); with 2 workers the last runs handed out (at most
-        # 2 * workers * B = 32 of them, whole chunks) go in chunks of B = 8
+        # chunk size min(4 B, max(2 B, tasks / (2 workers))); with 2 workers the last 2 * workers * B = 32 runs
+        # handed out (the last chunk of 30 and the end of the one before it) go in chunks of B = 8
         assert [len(c) for c in chunks] == sizes
+    # a last chunk shorter than the tail (a remainder): the tail takes the end of the chunk before it as well, so
+    # the last 2 * workers * B runs handed out are always in chunks of B (here B = 4: 16 runs)
+    chunks = make_chunks(tasks, 4, 2)
+    assert [len(c) for c in chunks] == [16, 16, 16, 12, 16, 16, 12, 4, 4, 4, 4]
+    assert [t.key for c in chunks for t in c] == by_config
+    assert all(len({(t.controller, t.config_hash) for t in c}) == 1 for c in chunks)
     assert [len(c) for c in make_chunks(tasks, 1, 2)] == [1] * 120  # slots 1: every run alone

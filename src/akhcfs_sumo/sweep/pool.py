@@ -45,9 +45,9 @@ def make_chunks(tasks: Sequence[Task], slots: int, workers: int, solo: set[str] 
     workers stay evenly loaded); companion windows, the tasks in ``solo`` (those whose worker died
     under them once) and everything when ``slots <= 1`` run one per chunk.
 
-    With several workers the last chunks handed out (those holding the final ``2 * workers * slots`` runs of the
-    list) are cut into chunks of ``slots`` runs: the workers run out of work at nearly the same time instead of
-    one of them finishing a long last chunk alone (the pool hands chunks out in list order).
+    With several workers the final ``2 * workers * slots`` runs handed out (the end of the last chunks, split
+    where a chunk holds more) are cut into chunks of ``slots`` runs: the workers run out of work at nearly the same
+    time instead of one of them finishing a long last chunk alone (the pool hands chunks out in list order).
     """
     solo = solo or set()
     groups: dict[tuple[Any, ...], list[Task]] = {}
@@ -56,22 +56,32 @@ def make_chunks(tasks: Sequence[Task], slots: int, workers: int, solo: set[str] 
         if slots <= 1 or not batchable(t) or t.key in solo:
             chunks.append([t])
         else:
-            groups.setdefault((t.controller, t.controller_options, t.config_hash, t.energy), []).append(t)
+            groups.setdefault(batch_key(t), []).append(t)
     n_batch = sum(len(g) for g in groups.values())
     size = max(1, min(4 * slots, max(2 * slots, -(-n_batch // (2 * max(workers, 1))))))
     batched: list[list[Task]] = []
     for g in groups.values():
         batched += [g[i:i + size] for i in range(0, len(g), size)]
-    if workers > 1:
+    if workers > 1:  # the last 2 * workers * slots runs, whatever chunks they were in, in chunks of slots
         tail: list[list[Task]] = []
         budget = 2 * workers * slots
-        while batched and len(batched[-1]) <= budget:
+        while batched and budget > 0:
             last = batched.pop()
-            budget -= len(last)
-            tail = [last[i:i + slots] for i in range(0, len(last), slots)] + tail
-        batched += tail
+            cut = max(0, len(last) - budget)  # the chunk's first runs stay a chunk when only its end is needed
+            if cut:
+                batched.append(last[:cut])
+            seg = last[cut:]
+            budget -= len(seg)
+            if tail and batch_key(tail[0][0]) == batch_key(seg[0]):  # one configuration over two chunks: rejoined
+                seg += tail.pop(0)
+            tail.insert(0, seg)
+        batched += [seg[i:i + slots] for seg in tail for i in range(0, len(seg), slots)]
     return chunks + batched
 
+
+def batch_key(t: Task) -> tuple[Any, ...]:
+    """What tasks sharing a batch have in common: controller, options, configuration and energy setting."""
+    return t.controller, t.controller_options, t.config_hash, t.energy
 
 
 def _alive(pid: int) -> bool:
