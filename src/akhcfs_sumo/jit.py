@@ -28,6 +28,12 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 _MARK = "__akhcfs_formula__"
 _TWINS: dict[Callable[..., Any], Any] = {}
+_DEPS = "__akhcfs_depends__"
+"""attribute of a formula naming formulas it calls other than through its globals (:func:`depends_on`)"""
+_PRIMITIVES: dict[Callable[..., Any], Any] = {}
+"""Python functions that are not formulas but have a compiled counterpart (an LLVM intrinsic: :func:`primitive`)"""
+_FACTORIES: dict[Callable[..., Any], Callable[[], Any]] = {}
+"""formulas whose twin a function chooses (:func:`twin_factory`)"""
 
 
 def formula(fn: F) -> F:
@@ -41,27 +47,77 @@ def is_formula(obj: object) -> TypeGuard[Callable[..., Any]]:
     return bool(getattr(obj, _MARK, False))
 
 
+def depends_on(fn: F, *formulas: Callable[..., Any]) -> F:
+    """Record that formula ``fn``'s twin calls the twins of ``formulas`` by a route other than its globals.
+
+    E.g. a clone whose ``math.tanh`` is bound to a formula's twin (``akhcfs_sumo.policy``): their sources and
+    twin names then enter ``fn``'s cache digest like those of the formulas it names.
+    """
+    setattr(fn, _DEPS, tuple(getattr(fn, _DEPS, ())) + formulas)
+    return fn
+
+
+def primitive(compiled_impl: Any) -> Callable[[F], F]:
+    """Mark a Python function (not a formula) whose compiled twins call ``compiled_impl`` instead (an intrinsic).
+
+    For operations Python has no compiled form of, such as a fused multiply-add: the Python function computes the
+    same value the intrinsic does (``akhcfs_sumo.libm_tanh.fma``).
+    """
+
+    def mark(fn: F) -> F:
+        _PRIMITIVES[fn] = compiled_impl
+        return fn
+
+    return mark
+
+
+def twin_factory(fn: Callable[..., Any], factory: Callable[[], Any]) -> None:
+    """Let ``factory()`` choose the twin of formula ``fn`` (called once, at the first :func:`compiled` of ``fn``).
+
+    The factory returns :func:`build_twin` of ``fn`` or of a formula computing the same values (e.g. the actor with
+    a faster tanh where it is checked to give the same bits, ``akhcfs_sumo.policy``).
+    """
+    if fn in _TWINS:
+        raise RuntimeError(f"the twin of {fn.__qualname__} is already built")
+    _FACTORIES[fn] = factory
+
+
 def compiled(fn: Callable[..., Any]) -> Any:
     """The numba-compiled twin of formula ``fn`` (memoised; cached on disk by numba).
 
     The twin is ``fn``'s code with the formulas it references swapped for their own twins, so that a compiled
-    kernel never calls back into Python.
+    kernel never calls back into Python (or whatever twin its :func:`twin_factory` chose).
     """
     if not is_formula(fn):
         raise TypeError(f"{getattr(fn, '__qualname__', fn)!r} is not marked with @formula")
     twin = _TWINS.get(fn)
     if twin is None:
-        env = dict(fn.__globals__)
-        for name in fn.__code__.co_names:
-            obj = env.get(name)
-            if is_formula(obj):
-                env[name] = compiled(obj)
-        clone = types.FunctionType(fn.__code__, env, fn.__name__, fn.__defaults__, fn.__closure__)
-        clone.__qualname__ = f"{fn.__qualname__}_{_sources_digest(fn)}"
-        clone.__module__, clone.__doc__ = fn.__module__, fn.__doc__
-        twin = njit(cache=True, inline="always")(clone)
+        factory = _FACTORIES.get(fn)
+        twin = factory() if factory is not None else build_twin(fn)
         _TWINS[fn] = twin
     return twin
+
+
+def build_twin(fn: Callable[..., Any]) -> Any:
+    """Compile formula ``fn``: its code, with the formulas and primitives it references swapped for their twins.
+
+    The cache name carries a digest of the source files ``fn`` reaches and of the names of the twins it calls
+    (each with its own digest): a changed source, or another twin chosen for a formula it calls, recompiles it.
+    """
+    env = dict(fn.__globals__)
+    used = [compiled(dep).py_func.__qualname__ for dep in getattr(fn, _DEPS, ())]
+    for name in fn.__code__.co_names:
+        obj = env.get(name)
+        if is_formula(obj):
+            env[name] = compiled(obj)
+            used.append(env[name].py_func.__qualname__)
+        elif callable(obj) and obj in _PRIMITIVES:
+            env[name] = _PRIMITIVES[obj]
+    clone = types.FunctionType(fn.__code__, env, fn.__name__, fn.__defaults__, fn.__closure__)
+    digest = hashlib.sha256((_sources_digest(fn) + "|".join(sorted(used))).encode()).hexdigest()[:8]
+    clone.__qualname__ = f"{fn.__qualname__}_{digest}"
+    clone.__module__, clone.__doc__ = fn.__module__, fn.__doc__
+    return njit(cache=True, inline="always")(clone)
 
 
 def _formula_closure(fn: Callable[..., Any], seen: set[Callable[..., Any]]) -> None:
@@ -69,6 +125,8 @@ def _formula_closure(fn: Callable[..., Any], seen: set[Callable[..., Any]]) -> N
     if fn in seen:
         return
     seen.add(fn)
+    for dep in getattr(fn, _DEPS, ()):
+        _formula_closure(dep, seen)
     for name in fn.__code__.co_names:
         obj = fn.__globals__.get(name)
         if is_formula(obj):

@@ -9,8 +9,10 @@ map of the tanh output onto the bounds.
 Each output is ``center + half * tanh(z)`` with ``z = b_j + sum_m h_m W_mj`` accumulated from the bias in input
 order, and each hidden unit ``act(z)`` with the same sum; ``tests/test_policy.py`` checks it against torch.
 
-The AK-HCFS search tree may run it with an approximate tanh instead of libm's: :data:`actor_forward_fast_tanh`
-is :func:`actor_forward`'s own code with ``math.tanh`` bound to :func:`fast_tanh` (one source, two tanh).
+Compiled, it runs with libm's tanh written out (:mod:`akhcfs_sumo.libm_tanh`: the same bits, checked on the
+machine it runs on, or ``math.tanh`` itself where the check fails), which a loop over a layer's units vectorises.
+The AK-HCFS search tree may run it with an approximate tanh instead: :data:`actor_forward_fast_tanh` is
+:func:`actor_forward`'s own code with ``math.tanh`` bound to :func:`fast_tanh` (one source, three tanh).
 
 The policy file (``controllers/td3_policy.pt``, written by ``make train``) holds only the actor's weights and
 the metadata of its training, as tensors and plain types; it is read with ``torch.load(weights_only=True)``
@@ -34,7 +36,8 @@ import numpy as np
 
 from akhcfs_sumo.errors import CheckpointError
 from akhcfs_sumo.io import atomic_write_bytes
-from akhcfs_sumo.jit import compiled, formula
+from akhcfs_sumo.jit import build_twin, compiled, depends_on, formula, twin_factory
+from akhcfs_sumo.libm_tanh import libm_tanh, matches_libm
 from akhcfs_sumo.mdp import OBS_SCALE
 
 POLICY_FORMAT = "akhcfs_sumo.td3_policy"
@@ -122,14 +125,16 @@ def actor_forward(obs: Any, net: ActorNet, work: Any) -> None:
                 z += work[src, m] * w[j, m]
             work[dst, j] = z
             j += 1
-        for j in range(n_out):
-            z = work[dst, j]
-            if last:
-                work[dst, j] = center[j] + half[j] * math.tanh(z)
-            elif relu:
-                work[dst, j] = max(z, 0.0)
-            else:
-                work[dst, j] = math.tanh(z)
+        row = work[dst]  # one loop per activation: a loop without branches vectorises its tanh
+        if last:
+            for j in range(n_out):
+                row[j] = center[j] + half[j] * math.tanh(row[j])
+        elif relu:
+            for j in range(n_out):
+                row[j] = max(row[j], 0.0)
+        else:
+            for j in range(n_out):
+                row[j] = math.tanh(row[j])
         src = dst
 
 
@@ -173,17 +178,20 @@ def fast_tanh(z: float) -> float:
 
 
 def _with_tanh(fn: Callable[..., Any], name: str, tanh: Callable[[float], float], doc: str) -> Callable[..., Any]:
-    """Formula ``fn`` itself (the same code object) with ``math.tanh`` bound to ``tanh``, as formula ``name``."""
+    """Formula ``fn`` itself (the same code object) with ``math.tanh`` bound to formula ``tanh``'s twin, as ``name``.
+
+    For compiled use only: its Python form would call the twin.
+    """
     tree_math = types.ModuleType(f"{__name__}.{name}_math")
     tree_math.__dict__.update({k: v for k, v in vars(math).items() if not k.startswith("__")})
-    tree_math.tanh = tanh  # type: ignore[attr-defined]
+    tree_math.tanh = compiled(tanh)  # type: ignore[attr-defined]
     clone = types.FunctionType(fn.__code__, {**fn.__globals__, "math": tree_math}, name, fn.__defaults__,
                                fn.__closure__)
     clone.__qualname__, clone.__module__, clone.__doc__ = name, fn.__module__, doc
-    return formula(clone)
+    return depends_on(formula(clone), tanh)
 
 
-actor_forward_fast_tanh = _with_tanh(actor_forward, "actor_forward_fast_tanh", compiled(fast_tanh), """\
+actor_forward_fast_tanh = _with_tanh(actor_forward, "actor_forward_fast_tanh", fast_tanh, """\
 :func:`actor_forward` with :func:`fast_tanh` for every tanh (hidden and output): the search tree's actor.
 
 The same source, code object and sums as :func:`actor_forward` (its code runs with ``math.tanh`` bound to the
@@ -191,6 +199,22 @@ compiled :func:`fast_tanh`, which the kernels inline), so the two differ only by
 m/s^2 on the shipped actor (``tests/test_mcts_fast.py``).
 """)
 """The actor of the AK-HCFS search tree below its root with ``akhcfs.mcts_kernel: fast_tanh``."""
+
+actor_forward_libm_tanh = _with_tanh(actor_forward, "actor_forward_libm_tanh", libm_tanh, """\
+:func:`actor_forward` with :func:`~akhcfs_sumo.libm_tanh.libm_tanh`, libm's tanh written out: the same doubles.
+
+The twin of :func:`actor_forward` wherever :func:`~akhcfs_sumo.libm_tanh.matches_libm` holds (checked once per
+process): a loop over a layer's units then vectorises its tanh instead of calling libm once per unit.
+""")
+"""the twin of :func:`actor_forward` where libm's tanh and its written-out form agree"""
+
+
+def _actor_forward_twin() -> Any:
+    """The twin of :func:`actor_forward`: with the written-out tanh where it equals libm's here, else libm's."""
+    return build_twin(actor_forward_libm_tanh if matches_libm() else actor_forward)
+
+
+twin_factory(actor_forward, _actor_forward_twin)
 
 
 @formula
