@@ -77,14 +77,16 @@ THROUGHPUT_CASES: dict[str, tuple[str, dict[str, Any], dict[str, Any] | None, bo
     "akhcfs": ("akhcfs", {}, None, True),
     "akhcfs_depth_N": ("akhcfs", {"mcts_depth": "N"}, None, True),
     "akhcfs_fastest": ("akhcfs", {"mcts_kernel": "decided_fast_tanh"}, {"mcts_kernel": "reference"}, True),
+    "akhcfs_vs_reference": ("akhcfs", {}, {"mcts_kernel": "reference"}, True),
     "cacc_no_energy": ("cacc", {}, None, False), "td3_no_energy": ("td3", {}, None, False),
     "hcfs_no_energy": ("hcfs", {}, None, False), "akhcfs_no_energy": ("akhcfs", {}, None, False),
 }
 """what the throughput benchmark measures: a label, the controller, its options batched and, where they differ, its
 options unbatched, and whether the runs read SUMO's fuel and CO2 (both paths alike; ``--no-energy`` when not).
-``akhcfs_fastest`` is the path before issue 13 against the fastest one: AK-HCFS at depth M with Pseudo-code 4 as
-written (``mcts_kernel: reference``), every run alone, against ``decided_fast_tanh`` batched (the same chosen R on
-every decision tested: ``tests/test_mcts_fast.py``)"""
+``akhcfs_vs_reference`` is the path before issue 13 against the default one: AK-HCFS at depth M with Pseudo-code 4
+as written (``mcts_kernel: reference``), every run alone, against the default exact kernel (``decided``) batched;
+``akhcfs_fastest`` the same against ``decided_fast_tanh`` batched (the same chosen R on every decision tested:
+``tests/test_mcts_fast.py``)"""
 
 
 def _throughput(tim: pd.DataFrame, wall: float) -> dict[str, Any]:
