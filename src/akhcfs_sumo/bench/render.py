@@ -135,7 +135,7 @@ def _sweep(w: dict[str, Any]) -> list[str]:
     if "parallel_efficiency" in w:
         e = w["parallel_efficiency"]
         lines += ["", f"Parallel efficiency ({e['controller']}, {e['runs']} runs): T1 = {e['t1_s']} s, T2 = "
-                      f"{e['t2_s']} s, efficiency T1 / (2 T2) = {e['efficiency']} (target >= 0.85)."]
+                      f"{e['t2_s']} s, efficiency T1 / (2 T2) = {e['efficiency']} (target >= 0.9)."]
     for key, what in (("projection", ""), ("projection_fastest", ", AK-HCFS with `mcts_kernel: decided_fast_tanh`"),
                       ("projection_no_energy", ", without energy: `--no-energy`")):
         if key not in w:
