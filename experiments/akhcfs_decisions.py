@@ -37,7 +37,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from akhcfs_selection import (  # the sibling script, on the path set just above
     clean_code_version,
     git,
-    repo_relative,
     sha256,
 )
 
@@ -45,7 +44,7 @@ from akhcfs_sumo.config import Config, build_config
 from akhcfs_sumo.controllers import make_controller
 from akhcfs_sumo.data.events import Event, load_catalogue
 from akhcfs_sumo.io import atomic_write_json, atomic_write_text
-from akhcfs_sumo.paths import CONTROLLERS_DIR, DEFAULT_CATALOGUE, EXPERIMENTS_DIR
+from akhcfs_sumo.paths import CONTROLLERS_DIR, DEFAULT_CATALOGUE, EXPERIMENTS_DIR, repo_relative
 from akhcfs_sumo.provenance import now_iso, versions
 from akhcfs_sumo.scenarios import mixed_scenarios
 from akhcfs_sumo.sim.batch import Job, run_batch

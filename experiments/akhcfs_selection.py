@@ -46,7 +46,7 @@ from akhcfs_sumo.data.events import Catalogue, Event, load_catalogue
 from akhcfs_sumo.io import atomic_write_json, atomic_write_text
 from akhcfs_sumo.mdp import ttc_array
 from akhcfs_sumo.metrics import follower_metrics
-from akhcfs_sumo.paths import CONTROLLERS_DIR, DEFAULT_CATALOGUE, EXPERIMENTS_DIR, REPO_ROOT
+from akhcfs_sumo.paths import CONTROLLERS_DIR, DEFAULT_CATALOGUE, EXPERIMENTS_DIR, REPO_ROOT, repo_relative
 from akhcfs_sumo.provenance import code_version, now_iso, versions
 from akhcfs_sumo.scenarios import mixed_scenarios
 from akhcfs_sumo.sim.batch import Job, run_batch
@@ -519,14 +519,6 @@ def git(*args: str) -> str:
     except (OSError, subprocess.SubprocessError):
         return ""
     return r.stdout.strip() if r.returncode == 0 else ""
-
-
-def repo_relative(arg: str) -> str:
-    """A command-line argument as recorded: a path inside the repository relative to its root, else as given."""
-    p = Path(arg)
-    if p.is_absolute() and p.resolve().is_relative_to(REPO_ROOT):
-        return str(p.resolve().relative_to(REPO_ROOT))
-    return arg
 
 
 def sha256(path: Path) -> str:

@@ -67,3 +67,11 @@ RESULTS_DIR = (Path(_results_override) if _results_override
 DEFAULT_SHARED = _CHECKOUT_ROOT.parent / "shared" if IN_CHECKOUT else Path("..") / "shared"
 """Where the dev sources live on a development machine (``../shared`` of the checkout, or of the working directory
 when installed); absent elsewhere."""
+
+
+def repo_relative(arg: str) -> str:
+    """A path as recorded: inside the repository, relative to its root (no machine's path); else as given."""
+    p = Path(arg)
+    if p.is_absolute() and p.resolve().is_relative_to(REPO_ROOT):
+        return str(p.resolve().relative_to(REPO_ROOT))
+    return arg

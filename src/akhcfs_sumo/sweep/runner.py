@@ -22,6 +22,7 @@ from tqdm import tqdm
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.data.events import Event
 from akhcfs_sumo.io import atomic_write_json, atomic_write_text
+from akhcfs_sumo.paths import repo_relative
 from akhcfs_sumo.provenance import code_version, machine, now_iso, versions
 from akhcfs_sumo.sim.batch import DEFAULT_SLOTS, MAX_SLOTS
 from akhcfs_sumo.sweep.pool import BACKENDS, Executor, Progress, interruptible
@@ -67,6 +68,14 @@ def run_tasks(tasks: Sequence[Task], store: RecordStore, executor: Executor, pro
         prog.bar.close()
         prog.bar = None
     return n_done
+
+
+def _recorded(cfg: dict[str, Any]) -> dict[str, Any]:
+    """A configuration as ``sweep.json`` records it: a policy file inside the repository relative to its root."""
+    path = (cfg.get("policy") or {}).get("path")
+    if path:
+        cfg = {**cfg, "policy": {**cfg["policy"], "path": repo_relative(str(path))}}
+    return cfg
 
 
 def run_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Sequence[Event], seeds: Sequence[int],
@@ -135,7 +144,7 @@ def run_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Sequ
     manifest: dict[str, Any] = {
         "command": "evaluate", "status": "running", "started": started, "controllers": ctl,
         "config_hash": plan.config_hash, "describe": plan.describe,
-        "configs": {c: plan.cfgs[c].to_dict() for c in ctl}, "controller_options": plan.options,
+        "configs": {c: _recorded(plan.cfgs[c].to_dict()) for c in ctl}, "controller_options": plan.options,
         "scenarios": plan.scenarios, "seeds": plan.seeds, "n_events": len(plan.events),
         "n_ngsim_events": plan.n_ngsim_events, "n_stress_events": len(plan.events) - plan.n_ngsim_events,
         "event_ids": [e.event_id for e in plan.events], "data": dict(data_info or {}), "max_steps": max_steps,
