@@ -46,13 +46,14 @@ from akhcfs_sumo.data.events import Catalogue, Event, load_catalogue
 from akhcfs_sumo.io import atomic_write_json, atomic_write_text
 from akhcfs_sumo.mdp import ttc_array
 from akhcfs_sumo.metrics import follower_metrics
-from akhcfs_sumo.paths import CONTROLLERS_DIR, DEFAULT_CATALOGUE, EXPERIMENTS_DIR, REPO_ROOT, repo_relative
+from akhcfs_sumo.paths import CONTROLLERS_DIR, DEFAULT_CATALOGUE, EXPERIMENTS_DIR, REPO_ROOT
 from akhcfs_sumo.provenance import code_version, now_iso, versions
 from akhcfs_sumo.scenarios import mixed_scenarios
 from akhcfs_sumo.sim.batch import Job, run_batch
 from akhcfs_sumo.sim.run import RunResult
 from akhcfs_sumo.stress import stress_events
 from akhcfs_sumo.study.stats import BOOT_SEED, N_BOOT, EventBootstrap
+from akhcfs_sumo.sweep.runner import recorded_config
 from akhcfs_sumo.train import split_holdout
 
 OUT = EXPERIMENTS_DIR / "results" / "akhcfs_selection"
@@ -575,10 +576,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     tab = summary_table(runs, paired, wall)
     head = git("rev-parse", "HEAD")
     rule_commit = git("log", "-1", "--format=%H", "--", "docs/akhcfs_selection.md")
-    configs = {rs.key: run_config(rs).to_dict() for rs in sets}
-    for c in configs.values():  # policy files inside the repository recorded relative to its root
-        if c.get("policy", {}).get("path"):
-            c["policy"]["path"] = repo_relative(str(c["policy"]["path"]))
+    configs = {rs.key: recorded_config(run_config(rs).to_dict()) for rs in sets}  # no machine's path
     info = {
         "command": " ".join(["experiments/akhcfs_selection.py", *(argv or sys.argv[1:])]),
         "code_version": version, "git_head": head, "rule": "docs/akhcfs_selection.md", "rule_commit": rule_commit,

@@ -20,8 +20,7 @@ pytestmark = pytest.mark.skipif(not lt.matches_libm(), reason="this machine's li
 def boundary_neighbourhoods(n_ulps: int = 3000) -> np.ndarray:
     """Both sides of every branch boundary of the algorithm, ulp by ulp, with both signs."""
     out = []
-    for edge in (1.0, lt.BIG_TANH, lt.TINY_TANH, lt.K0_BOUND / 2, lt.K1_BOUND / 2, 19.5 * math.log(2) / 2,
-                 20 * math.log(2) / 2, 56 * math.log(2) / 2, 57 * math.log(2) / 2):
+    for edge in lt.BOUNDARIES:
         for direction in (0.0, math.inf):
             v, pts = edge, []
             for _ in range(n_ulps):

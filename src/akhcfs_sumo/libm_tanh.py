@@ -45,6 +45,9 @@ TINY_TANH = 2.0 ** -55
 """|x| below this: tanh(x) = x (1 + x)"""
 BIG_TANH = 22.0
 """|x| from this on: tanh(x) = +-1"""
+BOUNDARIES = (1.0, BIG_TANH, TINY_TANH, K0_BOUND / 2, K1_BOUND / 2, 19.5 * math.log(2) / 2, 20 * math.log(2) / 2,
+              56 * math.log(2) / 2, 57 * math.log(2) / 2)
+"""tanh arguments where the algorithm changes branch (expm1's argument 2|x| crosses its bounds and k's cases)"""
 
 
 def _fma_python(a: float, b: float, c: float) -> float:
@@ -150,8 +153,7 @@ def check_points() -> np.ndarray:
     parts = [rng.uniform(-25.0, 25.0, 20000), rng.uniform(-1.5, 1.5, 20000), rng.normal(0.0, 3.0, 20000),
              np.exp(rng.uniform(math.log(1e-20), math.log(30.0), 10000)) * rng.choice([-1.0, 1.0], 10000),
              np.array([0.0, -0.0, math.inf, -math.inf, TINY_TANH, BIG_TANH])]
-    for edge in (1.0, BIG_TANH, TINY_TANH, K0_BOUND / 2, K1_BOUND / 2, 19.5 * math.log(2) / 2,
-                 20 * math.log(2) / 2, 56 * math.log(2) / 2, 57 * math.log(2) / 2):
+    for edge in BOUNDARIES:
         ulps = np.arange(-200, 201, dtype=np.float64)
         near = edge + ulps * math.ulp(edge)
         parts += [near, -near]

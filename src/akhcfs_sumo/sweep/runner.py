@@ -70,7 +70,7 @@ def run_tasks(tasks: Sequence[Task], store: RecordStore, executor: Executor, pro
     return n_done
 
 
-def _recorded(cfg: dict[str, Any]) -> dict[str, Any]:
+def recorded_config(cfg: dict[str, Any]) -> dict[str, Any]:
     """A configuration as ``sweep.json`` records it: a policy file inside the repository relative to its root."""
     path = (cfg.get("policy") or {}).get("path")
     if path:
@@ -144,7 +144,7 @@ def run_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Sequ
     manifest: dict[str, Any] = {
         "command": "evaluate", "status": "running", "started": started, "controllers": ctl,
         "config_hash": plan.config_hash, "describe": plan.describe,
-        "configs": {c: _recorded(plan.cfgs[c].to_dict()) for c in ctl}, "controller_options": plan.options,
+        "configs": {c: recorded_config(plan.cfgs[c].to_dict()) for c in ctl}, "controller_options": plan.options,
         "scenarios": plan.scenarios, "seeds": plan.seeds, "n_events": len(plan.events),
         "n_ngsim_events": plan.n_ngsim_events, "n_stress_events": len(plan.events) - plan.n_ngsim_events,
         "event_ids": [e.event_id for e in plan.events], "data": dict(data_info or {}), "max_steps": max_steps,
