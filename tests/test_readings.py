@@ -286,7 +286,9 @@ def test_candidates_and_variants_set_their_readings_explicitly():
 
 def test_selection_records_policy_paths_inside_the_repository_relative_to_it():
     """selection.json's configurations name the weak policy relative to the repository (no machine's path)."""
+    from akhcfs_sumo.paths import repo_relative  # what the selection's recorded configurations go through
+
     sel = load_script("akhcfs_selection")
-    assert sel.repo_relative(str(sel.WEAK_POLICY.resolve())) == "experiments/results/akhcfs_selection/policies/" \
+    assert repo_relative(str(sel.WEAK_POLICY.resolve())) == "experiments/results/akhcfs_selection/policies/" \
         "td3_weak_step_300000.pt"
-    assert sel.repo_relative("/elsewhere/x.pt") == "/elsewhere/x.pt"
+    assert repo_relative("/elsewhere/x.pt") == "/elsewhere/x.pt"
