@@ -5,13 +5,19 @@ over floats, numpy arrays and typed parameter records (``NamedTuple``), marked w
 callers (the co-simulation loop, the model backend, the controllers' single-AV paths, the tests) call it
 directly: no dispatch cost, exact Python floats. The compiled lookahead, Kalman and MCTS kernels call its
 compiled twin, obtained with :func:`compiled`; inside a twin every other formula it calls is replaced by that
-formula's twin, so a kernel is compiled as a whole while its source exists once.
+formula's twin, so a kernel never calls back into Python while its source exists once.
+
+Each twin is compiled once, as a function of its own (numba's default ``inline="never"``), and its callers link
+its machine-level code, where LLVM inlines it as it sees fit. Inlining at numba's IR level instead
+(``inline="always"``) deep-copies and re-types every callee's IR into every caller, transitively: the AK-HCFS
+kernels then took about ten minutes and 10 GB to compile in a fresh environment, against about 20 s and under
+1 GB this way, with the same bits (docs/architecture.md, "Compiled kernels").
 
 The twin runs the same source with the same IEEE operations (no ``fastmath``), so both give the same numbers;
 ``tests/test_jit.py`` checks a formula and its twin agree to the last bit.
 
-numba's on-disk cache checks only the timestamp of the file that defines a compiled function, while a twin
-inlines formulas from other files. So each twin's cache name carries a digest of the source files of every
+numba's on-disk cache checks only the timestamp of the file that defines a compiled function, while a twin's
+cached code holds the formulas it links from other files. So each twin's cache name carries a digest of the source files of every
 formula it reaches: editing any of them recompiles the twins that use it instead of loading stale code.
 """
 
@@ -117,7 +123,7 @@ def build_twin(fn: Callable[..., Any]) -> Any:
     digest = hashlib.sha256((_sources_digest(fn) + "|".join(sorted(used))).encode()).hexdigest()[:8]
     clone.__qualname__ = f"{fn.__qualname__}_{digest}"
     clone.__module__, clone.__doc__ = fn.__module__, fn.__doc__
-    return njit(cache=True, inline="always")(clone)
+    return njit(cache=True)(clone)
 
 
 def _formula_closure(fn: Callable[..., Any], seen: set[Callable[..., Any]]) -> None:
