@@ -8,7 +8,8 @@ compiled twin, obtained with :func:`compiled`; inside a twin every other formula
 formula's twin, so a kernel never calls back into Python while its source exists once.
 
 Each twin is compiled once, as a function of its own (numba's default ``inline="never"``), and its callers link
-its machine-level code, where LLVM inlines it as it sees fit. Inlining at numba's IR level instead
+its machine-level code, where LLVM inlines it as it sees fit; only the few small elementwise formulas marked
+``@formula(inline=True)`` are inlined at numba's IR level, so that the loops calling them vectorise. Inlining at numba's IR level instead
 (``inline="always"``) deep-copies and re-types every callee's IR into every caller, transitively: the AK-HCFS
 kernels then took about ten minutes and 10 GB to compile in a fresh environment, against about 20 s and under
 1 GB this way, with the same bits (docs/architecture.md, "Compiled kernels").
@@ -26,7 +27,7 @@ from __future__ import annotations
 import hashlib
 import types
 from collections.abc import Callable
-from typing import Any, TypeGuard, TypeVar
+from typing import Any, TypeGuard, TypeVar, overload
 
 from numba import njit
 
@@ -42,10 +43,33 @@ _FACTORIES: dict[Callable[..., Any], Callable[[], Any]] = {}
 """formulas whose twin a function chooses (:func:`twin_factory`)"""
 
 
-def formula(fn: F) -> F:
-    """Mark ``fn`` as a formula: a numba-compatible Python function that kernels may call through its twin."""
-    setattr(fn, _MARK, True)
-    return fn
+_INLINE = "__akhcfs_inline__"
+"""attribute of a formula whose twin is inlined into its callers at numba's IR level (:func:`formula`)"""
+
+
+@overload
+def formula(fn: F, *, inline: bool = False) -> F: ...
+
+
+@overload
+def formula(fn: None = None, *, inline: bool = False) -> Callable[[F], F]: ...
+
+
+def formula(fn: F | None = None, *, inline: bool = False) -> F | Callable[[F], F]:
+    """Mark ``fn`` as a formula: a numba-compatible Python function that kernels may call through its twin.
+
+    ``@formula(inline=True)`` is for a small elementwise formula that its callers call once per element of a
+    loop that must vectorise (the written-out tanh): its twin is inlined into each caller at numba's IR level,
+    so that LLVM sees the loop whole. Every other twin is compiled once and linked (module docstring).
+    """
+
+    def mark(f: F) -> F:
+        setattr(f, _MARK, True)
+        if inline:
+            setattr(f, _INLINE, True)
+        return f
+
+    return mark(fn) if fn is not None else mark
 
 
 def is_formula(obj: object) -> TypeGuard[Callable[..., Any]]:
@@ -123,7 +147,9 @@ def build_twin(fn: Callable[..., Any]) -> Any:
     digest = hashlib.sha256((_sources_digest(fn) + "|".join(sorted(used))).encode()).hexdigest()[:8]
     clone.__qualname__ = f"{fn.__qualname__}_{digest}"
     clone.__module__, clone.__doc__ = fn.__module__, fn.__doc__
-    return njit(cache=True)(clone)
+    if getattr(fn, _INLINE, False):
+        return njit(cache=True, inline="always")(clone)
+    return njit(cache=True)(clone)  # compiled once; its callers link it (module docstring)
 
 
 def _formula_closure(fn: Callable[..., Any], seen: set[Callable[..., Any]]) -> None:

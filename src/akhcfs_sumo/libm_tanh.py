@@ -74,7 +74,7 @@ fma = primitive(_fma_compiled)(_fma_python)
 """``a b + c`` with one rounding; compiled twins call the CPU's fused multiply-add"""
 
 
-@formula
+@formula(inline=True)
 def pow2(n: float) -> float:
     """``2^n`` exactly for an integral ``n`` in [-63, 63]: the product of the powers of two of its binary digits."""
     m = abs(n)
@@ -93,7 +93,7 @@ def pow2(n: float) -> float:
     return p * (0.5 if neg else 2.0) if m >= 1.0 else p
 
 
-@formula
+@formula(inline=True)
 def libm_tanh(z: float) -> float:
     """The tanh of glibc 2.36 on x86-64 with FMA, every branch computed and the one it takes selected.
 

@@ -138,7 +138,7 @@ def actor_forward(obs: Any, net: ActorNet, work: Any) -> None:
         src = dst
 
 
-@formula
+@formula(inline=True)
 def fast_tanh(z: float) -> float:
     """The tanh of the search tree's actor: no libm call and no branch (a loop over a layer's units vectorises).
 
