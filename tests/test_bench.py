@@ -16,6 +16,7 @@ import pytest
 
 import akhcfs_sumo.bench.run as bench_run
 from akhcfs_sumo.bench import render_markdown
+from akhcfs_sumo.bench.first_use import FIRST_USE_TARGETS, timed_child, tree_rss_mb
 from akhcfs_sumo.bench.td3 import SB3_MODULE, require_sb3
 from akhcfs_sumo.cli import build_parser, main
 from akhcfs_sumo.errors import UserError
@@ -26,7 +27,7 @@ SECTIONS = ("## Co-simulation throughput", "## Controllers in the co-simulation"
             "Projected paper-scale evaluation", "Memory per worker")
 """What RESULTS.md holds after a full or quick run (headings and the sweep's sentences)."""
 
-MEASURED = ("cosim_vs_floor", "controllers", "akhcfs_latency", "td3_vs_sb3", "sweep")
+MEASURED = ("first_use", "cosim_vs_floor", "controllers", "akhcfs_latency", "td3_vs_sb3", "sweep")
 """The sections of results.json, one per benchmark."""
 
 
@@ -63,6 +64,10 @@ def canned(monkeypatch: pytest.MonkeyPatch, td3: dict[str, Any] | None = None) -
             return copy.deepcopy(value)
         return f
 
+    first_use = {"targets": dict(FIRST_USE_TARGETS), "commands": {"experiment": {
+        "command": "akhcfs experiment ...", "cold": {"wall_s": 24.0, "peak_rss_mb": 740.0, "peak_tree_rss_mb": 738.0},
+        "warm": {"wall_s": 5.0, "peak_rss_mb": 610.0, "peak_tree_rss_mb": 606.0}, "compile_s": 19.0}}}
+    monkeypatch.setattr(bench_run, "bench_first_use", fake("first_use", first_use))
     for attr, key in (("bench_cosim_vs_floor", "cosim_vs_floor"), ("bench_controllers", "controllers"),
                       ("bench_akhcfs_latency", "akhcfs_latency"), ("run_all", "sweep")):
         monkeypatch.setattr(bench_run, attr, fake(key, res[key]))
@@ -119,7 +124,7 @@ def test_skip_sb3_runs_the_other_benchmarks(monkeypatch: pytest.MonkeyPatch, tmp
     sb3_missing(monkeypatch)
     calls = canned(monkeypatch)
     assert bench_run.main(quick=True, out_dir=tmp_path, skip_sb3=True) == 0
-    assert calls == ["cosim_vs_floor", "controllers", "akhcfs_latency", "sweep"]
+    assert calls == ["first_use", "cosim_vs_floor", "controllers", "akhcfs_latency", "sweep"]
     res = json.loads((tmp_path / "results.json").read_text())
     assert "td3_vs_sb3" not in res and res["skipped"] == {"td3_vs_sb3": "skipped on request (skip_sb3)"}
     md = (tmp_path / "RESULTS.md").read_text()
@@ -150,6 +155,28 @@ def test_quick_bench_runs_to_its_end(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert all("error" not in r for r in res["td3_vs_sb3"].values()), res["td3_vs_sb3"]
     assert sorted(int(k) for k in res["sweep"]["memory"]["at"]) == [100, 150]
     md = (out / "RESULTS.md").read_text()
-    assert all(s in md for s in SECTIONS) and "Quick run" in md
+    assert all(s in md for s in SECTIONS) and "Quick run" in md and "## First use" in md
+    cold = res["first_use"]["commands"]["experiment"]["cold"]
+    assert cold["wall_s"] > 0 and cold["peak_rss_mb"] > 100  # a real child process: python, numba, libsumo loaded
     assert md == render_markdown(res)
     assert sorted(p.name for p in out.iterdir()) == ["RESULTS.md", "results.json"]
+
+
+def test_first_use_measures_a_child_and_its_children(tmp_path: Path) -> None:
+    """The wall time and peak memory of a child that holds 300 MB in a grandchild while it holds 100 MB itself."""
+    code = ("import subprocess, sys, time; a = bytearray(100 * 2**20); a[::4096] = b'x' * len(a[::4096]); "
+            "subprocess.run([sys.executable, '-c', \"b = bytearray(300 * 2**20); b[::4096] = b'y' * len(b[::4096]); "
+            "import time; time.sleep(1.0)\"], check=True)")
+    r = timed_child([sys.executable, "-c", code], {})
+    assert r["wall_s"] >= 1.0
+    assert 300 <= r["peak_rss_mb"] < 400  # the largest process: the grandchild
+    assert r["peak_tree_rss_mb"] is None or r["peak_tree_rss_mb"] >= 400  # both at once
+
+
+def test_first_use_names_a_failing_command() -> None:
+    with pytest.raises(UserError, match=r"exited with 3: boom"):
+        timed_child([sys.executable, "-c", "import sys; print('boom', file=sys.stderr); sys.exit(3)"], {})
+
+
+def test_tree_rss_of_no_process_is_zero() -> None:
+    assert tree_rss_mb(2**22 + 12345) in (0.0, None)

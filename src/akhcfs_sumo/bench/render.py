@@ -13,6 +13,23 @@ SKIPPED_TITLES: dict[str, str] = {"td3_vs_sb3": "TD3 training throughput vs Stab
 """The title of each benchmark section a run can skip (``results.json``'s ``skipped``)."""
 
 
+def _first_use(f: dict[str, Any]) -> list[str]:
+    t = f["targets"]
+    lines = ["## First use: AK-HCFS from an empty numba cache (compile included) and again", "",
+             "Each command runs in a child process, first with `NUMBA_CACHE_DIR` pointed at a new empty folder "
+             "(cold: every kernel it calls is compiled), then again with the cache that run wrote (warm). Peak "
+             "memory: the largest process (`wait4`, as GNU `time -v`), and the largest sum over the process tree "
+             "at once (sampled every 0.2 s).", "",
+             "| command | cold wall [s] | cold peak [MB] | cold tree peak [MB] | warm wall [s] | warm peak [MB] | "
+             "compile [s] | target |", "|---|---|---|---|---|---|---|---|"]
+    for r in f["commands"].values():
+        c, w = r["cold"], r["warm"]
+        lines.append(f"| `{r['command']}` | {c['wall_s']} | {c['peak_rss_mb']:,} | {c['peak_tree_rss_mb']} | "
+                     f"{w['wall_s']} | {w['peak_rss_mb']:,} | {r['compile_s']} | cold <= {t['wall_s']:g} s, "
+                     f"<= {t['peak_rss_mb']:,.0f} MB |")
+    return lines
+
+
 def _cosim(c: dict[str, Any]) -> list[str]:
     return [
         "## Co-simulation throughput: Python-controlled CACC vs SUMO-only (same platoon, same events)", "",
@@ -169,7 +186,7 @@ def render_markdown(res: dict[str, Any]) -> str:
     if res.get("quick"):
         lines += ["", "Quick run (`akhcfs bench --quick`): a smoke run of every benchmark on small task lists; its "
                       "figures are not comparable with a full run's."]
-    sections = (("cosim_vs_floor", _cosim), ("batch_vs_floor", _batch), ("controllers", _controllers),
+    sections = (("first_use", _first_use), ("cosim_vs_floor", _cosim), ("batch_vs_floor", _batch), ("controllers", _controllers),
                 ("akhcfs_latency", _latency),
                 ("td3_vs_sb3", _td3), ("sweep", _sweep))
     for key, render in sections:

@@ -19,6 +19,7 @@ from akhcfs_sumo.bench.cosim import (
     bench_controllers,
     bench_cosim_vs_floor,
 )
+from akhcfs_sumo.bench.first_use import bench_first_use
 from akhcfs_sumo.bench.render import render_markdown
 from akhcfs_sumo.bench.sweep import run_all
 from akhcfs_sumo.bench.td3 import ENVS, bench_td3_vs_sb3, require_sb3
@@ -51,6 +52,7 @@ def main(quick: bool = False, out_dir: Path | str = "benchmarks", skip_sb3: bool
     check_clean_for_committed(out, "benchmark results")
     res: dict[str, Any] = {"date": now_iso(), "machine": machine(), "code_version": code_version(),
                            "versions": versions(), "quick": quick}
+    res["first_use"] = bench_first_use(("experiment",) if quick else ("experiment", "sweep_2_workers"))
     res["cosim_vs_floor"] = bench_cosim_vs_floor(n_events=8 if quick else 40, repeats=2 if quick else 5)
     res["batch_vs_floor"] = bench_batch_vs_floor(n_events=2 if quick else 20, repeats=1 if quick else 3,
                                                  slot_counts=(1, 32) if quick else (1, 8, 16, 32, 64))

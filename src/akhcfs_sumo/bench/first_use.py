@@ -1,0 +1,103 @@
+"""First use: an AK-HCFS experiment in a fresh environment (an empty numba cache), its wall time and peak memory.
+
+A new user's first AK-HCFS run compiles the kernels it calls before its first decision; later runs load them from
+numba's on-disk cache. :func:`bench_first_use` runs the same command twice in child processes, first with an
+empty cache folder (``NUMBA_CACHE_DIR`` pointed at a new temporary folder: nothing compiled before is seen), then
+again with the cache the first run wrote, and records each one's wall time and peak resident memory (the child's
+``wait4`` resource usage: the largest resident set of the process and of every process it waited for, the sweep's
+pool workers included, as GNU ``time -v`` reports it) and, on Linux, the largest sum of the resident sets of the
+process tree at once (sampled from ``/proc`` every 0.2 s): what two workers compiling together need.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from akhcfs_sumo.errors import UserError
+
+FIRST_USE_TARGETS = {"wall_s": 60.0, "peak_rss_mb": 2048.0}
+"""a fresh environment's first AK-HCFS decision: at most a minute and 2 GB on the benchmark machine"""
+COMMANDS: dict[str, list[str]] = {
+    "experiment": ["experiment", "--scenario", "HAAA", "--controller", "akhcfs", "--events", "1"],
+    "sweep_2_workers": ["evaluate", "--controllers", "akhcfs", "--scenarios", "all", "--split", "all",
+                        "--events", "1", "--workers", "2"],
+}
+"""the measured commands (``akhcfs ...``): one AK-HCFS experiment, and a sweep whose two workers start cold"""
+
+
+def tree_rss_mb(root: int) -> float | None:
+    """The summed resident memory [MB] of process ``root`` and its descendants now (None without ``/proc``)."""
+    proc = Path("/proc")
+    if not proc.is_dir():
+        return None
+    parent: dict[int, int] = {}
+    rss: dict[int, int] = {}
+    page = os.sysconf("SC_PAGE_SIZE")
+    for d in proc.iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+            fields = stat[stat.rindex(")") + 2:].split()
+            parent[int(d.name)], rss[int(d.name)] = int(fields[1]), int(fields[21]) * page
+        except (OSError, ValueError, IndexError):  # the process ended meanwhile
+            continue
+    tree, todo = set(), [root]
+    while todo:
+        pid = todo.pop()
+        tree.add(pid)
+        todo.extend(c for c, pp in parent.items() if pp == pid and c not in tree)
+    return sum(rss.get(p, 0) for p in tree) / 2**20
+
+
+def timed_child(argv: list[str], env: dict[str, str]) -> dict[str, Any]:
+    """Run ``argv`` to its end: wall time [s], peak resident memory of its largest process and of its tree [MB]."""
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    peak: list[float] = [0.0]
+    done = threading.Event()
+
+    def sample() -> None:
+        while not done.wait(0.2):
+            total = tree_rss_mb(proc.pid)
+            if total is not None:
+                peak[0] = max(peak[0], total)
+
+    sampler = threading.Thread(target=sample, daemon=True)
+    sampler.start()
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    done.set()
+    sampler.join()
+    err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
+    if proc.stderr:
+        proc.stderr.close()
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0:
+        tail = err.strip().splitlines()[-1] if err.strip() else "no message"
+        raise UserError(f"first-use benchmark: `{' '.join(argv[2:])}` exited with {proc.returncode}: {tail}")
+    return {"wall_s": round(wall, 2), "peak_rss_mb": round(usage.ru_maxrss / 1024.0, 1),  # ru_maxrss: kB
+            "peak_tree_rss_mb": round(peak[0], 1) if Path("/proc").is_dir() else None}
+
+
+def bench_first_use(commands: tuple[str, ...] = ("experiment", "sweep_2_workers")) -> dict[str, Any]:
+    """Each of :data:`COMMANDS` named in ``commands``, from an empty numba cache (cold) and again (warm)."""
+    out: dict[str, Any] = {"targets": dict(FIRST_USE_TARGETS), "commands": {}}
+    for name in commands:
+        with tempfile.TemporaryDirectory(prefix="akhcfs-first-use-") as tmp:
+            env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / "numba")}
+            row: dict[str, Any] = {"command": "akhcfs " + " ".join(COMMANDS[name])}
+            for phase in ("cold", "warm"):
+                argv = [sys.executable, "-m", "akhcfs_sumo.cli", *COMMANDS[name], "--no-progress",
+                        "--out", str(Path(tmp) / f"out_{phase}")]
+                row[phase] = timed_child(argv, env)
+            row["compile_s"] = round(row["cold"]["wall_s"] - row["warm"]["wall_s"], 2)
+            out["commands"][name] = row
+    return out
