@@ -186,7 +186,8 @@ def render_markdown(res: dict[str, Any]) -> str:
     if res.get("quick"):
         lines += ["", "Quick run (`akhcfs bench --quick`): a smoke run of every benchmark on small task lists; its "
                       "figures are not comparable with a full run's."]
-    sections = (("first_use", _first_use), ("cosim_vs_floor", _cosim), ("batch_vs_floor", _batch), ("controllers", _controllers),
+    sections = (("first_use", _first_use), ("cosim_vs_floor", _cosim), ("batch_vs_floor", _batch),
+                ("controllers", _controllers),
                 ("akhcfs_latency", _latency),
                 ("td3_vs_sb3", _td3), ("sweep", _sweep))
     for key, render in sections:

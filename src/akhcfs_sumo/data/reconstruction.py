@@ -206,7 +206,7 @@ def _emd_butterworth(y: np.ndarray, dt: float, ba: tuple[np.ndarray, np.ndarray]
     if decompose == "position":
         return np.asarray(out, dtype=np.float64)
     x = np.concatenate([[0.0], np.cumsum(0.5 * dt * (out[1:] + out[:-1]))])
-    return x + float(np.mean(y - x))
+    return np.asarray(x + float(np.mean(y - x)), dtype=np.float64)
 
 
 def reconstruct_trajectory(y: np.ndarray, dt: float = DT_NGSIM, *, method: str = DEFAULT_METHOD,

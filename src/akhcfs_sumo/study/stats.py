@@ -247,7 +247,8 @@ def permutation_p(a: Sequence[float], b: Sequence[float]) -> float:
     n = len(x)
 
     def diff(sum_a: np.ndarray) -> np.ndarray:
-        return sum_a / n_a - (total - sum_a) / (n - n_a)
+        d: np.ndarray = sum_a / n_a - (total - sum_a) / (n - n_a)
+        return d
 
     observed = abs(float(diff(np.array(x[:n_a].sum()))))
     tol = 1e-9 * max(1.0, float(np.abs(x).max()))
