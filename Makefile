@@ -16,6 +16,8 @@ EVENT ?=
 SPLIT ?= test
 STEPS ?=
 PYTEST_ARGS ?=
+# the suite runs on every core (pytest-xdist); TEST_WORKERS=0 runs it in one process
+TEST_WORKERS ?= auto
 CONTROLLERS ?= td3,hcfs,akhcfs,cacc
 SEEDS ?= 0
 WORKERS ?= 2
@@ -52,10 +54,10 @@ $(STAMP): pyproject.toml setup.py
 setup: $(STAMP)
 
 test: $(VENV)/.extras
-	$(PY) -m pytest $(PYTEST_ARGS)
+	$(PY) -m pytest -n $(TEST_WORKERS) $(PYTEST_ARGS)
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -m "not slow" $(PYTEST_ARGS)
+	$(PY) -m pytest -n $(TEST_WORKERS) -m "not slow" $(PYTEST_ARGS)
 
 # ruff, then the type check: mypy reads mypy.ini at the repository root, whose `files` decide what is checked.
 lint: $(STAMP)
