@@ -6,18 +6,31 @@ in the build tree and writes ``akhcfs_sumo/_build_info.json`` (git commit and ``
 checkout), which ``akhcfs_sumo.paths`` and ``akhcfs_sumo.provenance`` read through ``importlib.resources`` once
 installed. An editable install builds no copies: the package then reads the repository folders and asks git.
 ``sdist`` writes the version to ``akhcfs_build_info.json`` at the top of the source tarball, so that a wheel built
-from the sdist (``python -m build``) still records the commit. Everything else is declared in ``pyproject.toml``.
+from the sdist (``python -m build``) still records the commit.
+
+It also builds the batch driver's C++ fast step, ``akhcfs_sumo.sim._fast_step`` (``csrc/fast_step.cpp`` with
+nanobind's own library compiled in), against the headers of the installed eclipse-sumo wheel and linked to the
+libsumo Python module's ``_libsumo.so`` (the library that runs the simulation; the run path looks beside the
+installed package first, then in the build's libsumo folder). The extension is optional: where nanobind, the
+SUMO headers or libsumo are missing from the building environment (pip's isolated build, for one), or the
+compiler fails, the package is built without it and batches run on the pure-Python path
+(``akhcfs_sumo.sim.fast_step`` says so on stderr). ``make setup`` builds it in place with the virtual environment.
+Everything else is declared in ``pyproject.toml``.
 """
 
 from __future__ import annotations
 
+import importlib.metadata
+import importlib.util
 import json
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
-from setuptools import setup
+from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
 from setuptools.command.build_py import build_py
 from setuptools.command.sdist import sdist
 
@@ -133,4 +146,64 @@ class SdistWithBuildInfo(sdist):
             target.write_text(json.dumps(git, indent=2, sort_keys=True) + "\n")
 
 
-setup(cmdclass={"build_py": BuildPyWithResources, "sdist": SdistWithBuildInfo})
+FAST_STEP = "akhcfs_sumo.sim._fast_step"
+"""the batch driver's C++ fast step (``akhcfs_sumo.sim.fast_step`` loads and checks it)"""
+FAST_STEP_SOURCES = ("csrc/fast_step.cpp", "csrc/nanobind_core.cpp")
+"""its sources, relative to the repository root (MANIFEST.in ships them in the sdist)"""
+
+
+def _package_dir(name: str) -> Path | None:
+    """Folder of an installed package without importing it (libsumo's import loads all of SUMO)."""
+    spec = importlib.util.find_spec(name)
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    return Path(next(iter(spec.submodule_search_locations)))
+
+
+def fast_step_extension() -> tuple[Extension | None, str]:
+    """The fast step's :class:`Extension` and a line saying what is built, or None and why it is not."""
+    try:
+        import nanobind  # type: ignore[import-not-found]  # the build's own dependency ([dev])
+    except ImportError:
+        return None, "nanobind is not installed"
+    sumo, libsumo = _package_dir("sumo"), _package_dir("libsumo")
+    if sumo is None or not (sumo / "include" / "libsumo" / "Vehicle.h").is_file():
+        return None, "the eclipse-sumo wheel's C++ headers (sumo/include/libsumo) are not installed"
+    libs = sorted(libsumo.glob("_libsumo*.so")) if libsumo else []
+    if not libs:
+        return None, "the libsumo wheel's _libsumo.so is not installed"
+    versions = {d: importlib.metadata.version(d) for d in ("libsumo", "eclipse-sumo", "nanobind")}
+    nb = Path(nanobind.include_dir()).parent
+    ext = Extension(
+        FAST_STEP, sources=list(FAST_STEP_SOURCES), language="c++", optional=True,
+        include_dirs=[str(nb / "include"), str(nb / "ext" / "robin_map" / "include"), str(nb / "src"),
+                      str(sumo / "include")],
+        define_macros=[("AKHCFS_LIBSUMO_VERSION", f'"{versions["libsumo"]}"'),
+                       ("AKHCFS_HEADERS_VERSION", f'"{versions["eclipse-sumo"]}"'), ("NB_COMPACT_ASSERTIONS", None)],
+        extra_compile_args=["-std=c++17", "-O2", "-fvisibility=hidden", "-fno-strict-aliasing"],
+        # the very _libsumo.so that `import libsumo` loads: DT_NEEDED by file name, found through the run path
+        # (the installed libsumo beside the installed package, else the one built against); never libsumocpp.so
+        library_dirs=[str(libs[0].parent)], libraries=[f":{libs[0].name}"],
+        runtime_library_dirs=["$ORIGIN/../../libsumo", str(libs[0].parent)],
+    )
+    return ext, (f"building the C++ fast step {FAST_STEP} (nanobind {versions['nanobind']}, eclipse-sumo "
+                 f"{versions['eclipse-sumo']} headers, libsumo {versions['libsumo']}'s {libs[0].name})")
+
+
+class BuildExtOptional(build_ext):
+    """``build_ext`` that says in one line what it builds; the fast step is optional (see the module's docstring)."""
+
+    def run(self) -> None:
+        """Print the line, then build (a failing optional extension is a warning, not an error)."""
+        if self.extensions:
+            print(f"akhcfs-sumo: {FAST_STEP_NOTE}", file=sys.stderr)
+        else:
+            print(f"akhcfs-sumo: not building the C++ fast step ({FAST_STEP_NOTE}): batches run on the Python path",
+                  file=sys.stderr)
+        super().run()
+
+
+FAST_STEP_EXT, FAST_STEP_NOTE = fast_step_extension()
+
+setup(cmdclass={"build_py": BuildPyWithResources, "sdist": SdistWithBuildInfo, "build_ext": BuildExtOptional},
+      ext_modules=[FAST_STEP_EXT] if FAST_STEP_EXT is not None else [])

@@ -14,6 +14,10 @@ because they build Python dictionaries (benchmarks/RESULTS.md). Only the humans'
 a scripted vehicle (the head, an AV: speed mode 0) moves exactly as set, so its new state is computed as SUMO
 computes it (:func:`~akhcfs_sumo.sim.batch_state.finish_step`); a step whose set speeds leave ``[0, v_max]``
 (where SUMO would not take them as they are) reads every vehicle. Fuel and CO2 are read for every vehicle.
+
+Those libsumo calls of a step (the speeds set, ``simulationStep``, the reads) go through the C++ extension of
+:mod:`akhcfs_sumo.sim.fast_step` in one call when it is built and passes its checks: the same C++ calls in the
+same order, so the same bits; otherwise, or with ``fast=False`` / ``AKHCFS_FAST_STEP=0``, through SWIG one by one.
 """
 
 from __future__ import annotations
@@ -43,6 +47,7 @@ from akhcfs_sumo.sim.cosim import (
     sumo_args,
     vehicle_ids,
 )
+from akhcfs_sumo.sim.fast_step import note_fallback, open_stepper, same_reads
 from akhcfs_sumo.sim.run import RunResult, Trace, check_fits, head_start_position
 from akhcfs_sumo.vehicles.lag import lag_params
 from akhcfs_sumo.vehicles.platoon import initial_state
@@ -51,6 +56,8 @@ MAX_SLOTS = 64
 """roads in the batch network"""
 DEFAULT_SLOTS = 32
 """runs stepped together by default (``make bench`` measures the choice: benchmarks/RESULTS.md)"""
+Layout = tuple[list[str], np.ndarray, np.ndarray, list[str], list[str]]
+"""one step's call order (:func:`_layout`): set ids, their slot and vehicle indices, every vehicle, the humans"""
 
 
 @dataclass
@@ -79,7 +86,7 @@ class _Slot:
 class _Roads:
     """The batch network in the process's one libsumo simulation: platoons in, removed, stepped, read back."""
 
-    def __init__(self, cfg: Config, emissions: bool) -> None:
+    def __init__(self, cfg: Config, emissions: bool, fast: bool = False) -> None:
         self.cfg, self.emissions = cfg, emissions
         self.ls = libsumo_module()
         check_sumo_config(cfg)
@@ -100,6 +107,19 @@ class _Roads:
             self.fuel, self.co2 = raw.vehicle_getFuelConsumption, raw.vehicle_getCO2Emission
         except (ImportError, AttributeError):
             pass
+        self.stepper: Any = open_stepper(lib) if fast else None
+        """the C++ fast step (:mod:`akhcfs_sumo.sim.fast_step`), or None: the SWIG calls one by one"""
+        self._reads_checked = False
+
+    def check_reads(self, sids: list[str], x: list[float], v: list[float]) -> None:
+        """Once: the fast step must read a new platoon as SWIG does (positions ``x``, speeds ``v``, energy)."""
+        if self.stepper is None or self._reads_checked:
+            return
+        self._reads_checked = True
+        swig = [x, v, [self.fuel(i) for i in sids], [self.co2(i) for i in sids]]
+        if not same_reads(self.stepper, sids, swig):
+            note_fallback("the C++ fast step reads other values than libsumo's Python module (ABI mismatch)")
+            self.stepper = None
 
     def insert(self, road: int, scenario: str, x: list[float], v: list[float], sumo_models: bool = False
                ) -> list[str]:
@@ -145,8 +165,8 @@ class _Roads:
 
 
 def run_batch(jobs: Iterable[Job], make: Callable[[Job], Controller], cfg: Config, *, slots: int = DEFAULT_SLOTS,
-              emissions: bool = False, on_error: Callable[[Job, BaseException], None] | None = None
-              ) -> Iterator[tuple[Job, RunResult]]:
+              emissions: bool = False, on_error: Callable[[Job, BaseException], None] | None = None,
+              fast: bool = True) -> Iterator[tuple[Job, RunResult]]:
     """Run ``jobs`` ``slots`` at a time on the batch network; yields ``(job, result)`` as each run ends.
 
     Args:
@@ -158,6 +178,8 @@ def run_batch(jobs: Iterable[Job], make: Callable[[Job], Controller], cfg: Confi
             ``emissions=True``).
         on_error: called with a job whose set-up failed (e.g. its platoon does not fit the road) instead of
             raising; the batch goes on.
+        fast: step through the C++ extension when it is available (:mod:`akhcfs_sumo.sim.fast_step`); False:
+            the pure-Python path (the same results).
 
     A collision ends its run as alone: SUMO's report (``--collision.action warn``) or a bumper gap at or below
     ``sim.collision_gap``.
@@ -171,7 +193,7 @@ def run_batch(jobs: Iterable[Job], make: Callable[[Job], Controller], cfg: Confi
     t_max = max(j.event.n_samples - 1 for j in queue)
     slots = min(slots, len(queue))
     s = new_batch_arrays(slots, n_max, t_max)
-    roads = _Roads(cfg, emissions)
+    roads = _Roads(cfg, emissions, fast)
     road = road_length()
     lag, dt, length, gap_min = lag_params(cfg), cfg.sim.dt, cfg.vehicle.length, cfg.sim.collision_gap
     prepare, finish = Kernel(prepare_step), Kernel(finish_step)
@@ -179,6 +201,9 @@ def run_batch(jobs: Iterable[Job], make: Callable[[Job], Controller], cfg: Confi
     decider: BatchDecider | None = None
     owner: dict[str, tuple[int, int]] = {}
     empty = np.zeros(0)
+    buffers = [np.zeros(slots * n_max) for _ in range(4)]  # the fast step's read-back: x, v, fuel, CO2
+    if roads.stepper is not None:
+        roads.stepper.bind(s.v_next, *buffers)
     queue.reverse()
 
     def fill(b: int) -> None:
@@ -210,6 +235,7 @@ def run_batch(jobs: Iterable[Job], make: Callable[[Job], Controller], cfg: Confi
         n = len(sids)
         x0 = [roads.pos(v) for v in sids]
         v0 = [roads.spd(v) for v in sids]
+        roads.check_reads(sids, x0, v0)
         s.x[b, :], s.v[b, :], s.a[b, :], s.u[b, :] = 0.0, 0.0, 0.0, math.nan
         s.x[b, :n], s.v[b, :n] = x0, v0
         s.is_av[b, :] = False
@@ -228,8 +254,8 @@ def run_batch(jobs: Iterable[Job], make: Callable[[Job], Controller], cfg: Confi
 
     for b in range(slots):
         fill(b)
-    layout: tuple[list[str], np.ndarray, np.ndarray, list[str], list[str]] | None = None
-    while any(h is not None for h in held):
+    layout: Layout | None = None
+    while any(held):  # a road holds a run (a _Slot is always true)
         done: list[tuple[int, int, str]] = []  # (slot, follower or 0, collision source or "")
         if layout is None:  # slots changed: runs with nothing to step (max_steps 0) end at once
             done += [(b, 0, "") for b in range(slots) if held[b] is not None and not s.active[b]]
@@ -237,26 +263,21 @@ def run_batch(jobs: Iterable[Job], make: Callable[[Job], Controller], cfg: Confi
             assert decider is not None
             decider.decide(s)
             prepare(s, lag)
+            fast_step = roads.stepper
             if layout is None:
                 layout = _layout(s, held)
-            set_ids, set_b, set_i, read_ids, human_ids = layout
-            v_set = s.v_next[set_b, set_i]
-            deque(map(roads.setspeed, set_ids, v_set.tolist()), maxlen=0)
-            roads.advance()
-            humans_only = bool(np.all((v_set >= 0.0) & (v_set <= roads.v_max)))  # as set: computed, not read
-            pv_ids = human_ids if humans_only else read_ids
-            n_read = len(pv_ids)
-            xr = np.fromiter(map(roads.pos, pv_ids), np.float64, n_read)
-            vr = np.fromiter(map(roads.spd, pv_ids), np.float64, n_read)
-            n_read = len(read_ids)
-            if emissions:
-                fr = np.fromiter(map(roads.fuel, read_ids), np.float64, n_read)
-                cr = np.fromiter(map(roads.co2, read_ids), np.float64, n_read)
+                if fast_step is not None:
+                    fast_step.layout(layout[0], layout[1] * s.v_next.shape[1] + layout[2], layout[3], layout[4],
+                                     roads.v_max)
+            if fast_step is not None:  # the same libsumo calls in one C++ call
+                humans_only, _, n_col = fast_step.step(emissions)
+                xr, vr, fr, cr = buffers
             else:
-                fr = cr = empty
+                humans_only, xr, vr, fr, cr = _python_step(roads, layout, s.v_next, emissions, empty)
+                n_col = roads.ncol()
             n_done = finish(s, xr, vr, fr, cr, emissions, dt, length, gap_min, humans_only)
             sumo_hit: dict[int, int | None] = {}
-            if roads.ncol() > 0:
+            if n_col > 0:
                 for collider, victim in roads.collisions():
                     for vid, is_collider in ((collider, True), (victim, False)):
                         if vid in owner:
@@ -285,8 +306,33 @@ def run_batch(jobs: Iterable[Job], make: Callable[[Job], Controller], cfg: Confi
             layout = None
 
 
-def _layout(s: BatchArrays, held: list[_Slot | None]
-            ) -> tuple[list[str], np.ndarray, np.ndarray, list[str], list[str]]:
+def _python_step(roads: _Roads, layout: Layout, v_next: np.ndarray, emissions: bool, empty: np.ndarray
+                 ) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One step's libsumo calls through SWIG, one by one: the speeds set, the step, the reads (``finish_step``'s).
+
+    ``v_next`` holds the set speeds (:func:`~akhcfs_sumo.sim.batch_state.prepare_step`). Returns whether only the
+    humans were read (every set speed in ``[0, v_max]``), their or everyone's positions and speeds, and every
+    vehicle's fuel and CO2 (``empty`` without emissions).
+    """
+    set_ids, set_b, set_i, read_ids, human_ids = layout
+    v_set = v_next[set_b, set_i]
+    deque(map(roads.setspeed, set_ids, v_set.tolist()), maxlen=0)
+    roads.advance()
+    humans_only = bool(np.all((v_set >= 0.0) & (v_set <= roads.v_max)))  # as set: computed, not read
+    pv_ids = human_ids if humans_only else read_ids
+    n_read = len(pv_ids)
+    xr = np.fromiter(map(roads.pos, pv_ids), np.float64, n_read)
+    vr = np.fromiter(map(roads.spd, pv_ids), np.float64, n_read)
+    n_read = len(read_ids)
+    if emissions:
+        fr = np.fromiter(map(roads.fuel, read_ids), np.float64, n_read)
+        cr = np.fromiter(map(roads.co2, read_ids), np.float64, n_read)
+    else:
+        fr = cr = empty
+    return humans_only, xr, vr, fr, cr
+
+
+def _layout(s: BatchArrays, held: list[_Slot | None]) -> Layout:
     """The flat order of one step's libsumo calls over the active slots.
 
     The vehicles whose speed is set (the head and the AVs: ids, slot and vehicle indices into ``s.v_next``), all

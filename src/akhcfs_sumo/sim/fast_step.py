@@ -1,0 +1,113 @@
+"""The C++ fast step of the batch driver: finding, checking and opening ``akhcfs_sumo.sim._fast_step``.
+
+A batch step on the pure-Python path (:mod:`akhcfs_sumo.sim.batch`) crosses from Python into libsumo once per set
+speed and once per value read back (~0.2-0.3 us each through SWIG). The extension built from
+``csrc/fast_step.cpp`` at ``make setup`` makes the same libsumo C++ calls in the same order in one call per step
+(the speeds set, ``Simulation::step``, the positions and speeds read, fuel and CO2 when energy is recorded, the
+collision count), so a run gives the same bits either way (``tests/test_fast_step.py``); the Python path stays as
+the fallback and as the oracle of those tests. :func:`open_stepper` returns the extension's stepper when the module
+imports, was built against the installed libsumo, and sees the very simulation libsumo's Python module started
+(the same version, time and lane lengths: the wheel's ``libsumocpp.so`` would be a second, separate simulation);
+otherwise ``None``, with one line on stderr saying why (once per process and reason). ``AKHCFS_FAST_STEP=0`` (or
+``run_batch(..., fast=False)``) forces the Python path.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.metadata
+import os
+import sys
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from akhcfs_sumo.errors import SumoError
+
+MODULE = "akhcfs_sumo.sim._fast_step"
+"""the compiled extension (built from ``csrc/fast_step.cpp`` by ``setup.py``)"""
+ENV = "AKHCFS_FAST_STEP"
+"""``0``: batch steps through the pure-Python path even when the extension is there"""
+ABI_VERSION = 1
+"""the interface this module expects of the extension (``_fast_step.ABI_VERSION``)"""
+PROBE_LANES = ("road0_0", "road63_0")
+"""lanes of the batch network whose lengths the extension must read as the Python side does"""
+
+_noted: set[str] = set()
+
+
+def forced_off() -> bool:
+    """True when the environment forces the pure-Python path (``AKHCFS_FAST_STEP=0``)."""
+    return os.environ.get(ENV, "").strip() == "0"
+
+
+def note_fallback(reason: str) -> None:
+    """One line on stderr: batch steps go through the Python path, and why (once per process and reason)."""
+    if reason in _noted:
+        return
+    _noted.add(reason)
+    sys.stderr.write(f"akhcfs: batch steps through the Python path: {reason}\n")
+    sys.stderr.flush()
+
+
+def installed_libsumo_version() -> str | None:
+    """The installed libsumo wheel's version, or None if its metadata is missing."""
+    try:
+        return importlib.metadata.version("libsumo")
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
+def load_extension() -> ModuleType | str:
+    """The extension module, or why it cannot be used (not built, does not load, built for another libsumo)."""
+    try:
+        mod = importlib.import_module(MODULE)
+    except ModuleNotFoundError:
+        return "the C++ fast step is not built (run `make setup`)"
+    except ImportError as exc:
+        return f"the C++ fast step does not load (ABI mismatch with the installed libsumo? {exc}); rerun `make setup`"
+    if getattr(mod, "ABI_VERSION", None) != ABI_VERSION:
+        return (f"the C++ fast step has interface {getattr(mod, 'ABI_VERSION', None)}, this code expects "
+                f"{ABI_VERSION}; rerun `make setup`")
+    built, installed = getattr(mod, "LIBSUMO_VERSION", None), installed_libsumo_version()
+    if built != installed:
+        return (f"the C++ fast step was built against libsumo {built}, the installed one is {installed}; "
+                "rerun `make setup`")
+    return mod
+
+
+def open_stepper(ls: Any) -> Any | None:
+    """The extension's ``Stepper`` for the running simulation of libsumo's Python module ``ls``, or None.
+
+    None when :func:`forced_off` (silently) or when the extension is unavailable or fails its check (one line on
+    stderr). The check: the extension's libsumo is loaded, of the same version, at the same time, and reads the
+    same lane lengths as ``ls``.
+    """
+    if forced_off():
+        return None
+    mod = load_extension()
+    if isinstance(mod, str):
+        note_fallback(mod)
+        return None
+    try:
+        stepper = mod.Stepper(SumoError)
+        got = stepper.probe(list(PROBE_LANES))
+        want = (True, tuple(ls.getVersion()), float(ls.simulation.getTime()),
+                [float(ls.lane.getLength(lane)) for lane in PROBE_LANES])
+    except Exception as exc:
+        note_fallback(f"the C++ fast step failed its check ({exc})")
+        return None
+    got = (got[0], tuple(got[1]), got[2], list(got[3]))
+    if got != want:
+        note_fallback(f"the C++ fast step sees another simulation than libsumo's Python module (loaded, version, "
+                      f"time, lane lengths: {got} vs {want}): two libsumo libraries in one process")
+        return None
+    return stepper
+
+
+def same_reads(stepper: Any, ids: list[str], swig: list[list[float]]) -> bool:
+    """True if the extension reads ``ids`` (position, speed, fuel, CO2) to the same bits as the SWIG getters."""
+    got = np.asarray(stepper.read(ids), dtype=np.float64)
+    want = np.asarray(swig, dtype=np.float64)
+    return got.shape == want.shape and bool(np.array_equal(got.view(np.int64), want.view(np.int64)))
