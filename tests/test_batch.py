@@ -157,7 +157,8 @@ def test_a_job_that_cannot_start_is_reported_and_the_batch_goes_on(cfg: Config):
 def test_only_the_humans_are_read_back_and_a_speed_sumo_would_change_reads_all(cfg: Config, monkeypatch):
     """Scripted vehicles (head, AVs) are computed as SUMO moves them; a set speed above v_max reads everyone.
 
-    Counts the position reads: at a platoon's insertion every vehicle, then per step the humans only. With
+    Counts the position reads of the SWIG path (``fast=False``; the C++ fast step's reads are counted in
+    ``tests/test_fast_step.py``): at a platoon's insertion every vehicle, then per step the humans only. With
     ``v_max`` forced to 0 every step has a set speed SUMO would not take as it is, so every vehicle is read, and
     the runs are still the alone runs bit for bit.
     """
@@ -184,7 +185,7 @@ def test_only_the_humans_are_read_back_and_a_speed_sumo_would_change_reads_all(c
     for force in (False, True):
         counts.clear()
         counts["force_read_all"] = int(force)
-        got = list(run_batch(jobs, make, cfg, slots=4))
+        got = list(run_batch(jobs, make, cfg, slots=4, fast=False))
         steps = {j.scenario: r.steps for j, r in got}
         humans = sum(steps[sc] * sc.count("H") for sc in steps)
         everyone = sum(steps[sc] * (1 + len(sc)) for sc in steps)
