@@ -5,6 +5,9 @@
   follower left to SUMO's own models (humans IDM, AVs SUMO's CACC; only the head's replay ``setSpeed`` per step),
   on the same test events, interleaved, several repetitions; the ratio is the fraction of SUMO-only throughput the
   Python-controlled run keeps (target >= 0.5). Both include SUMO (re)loading and platoon insertion.
+* :func:`bench_batch_vs_floor`: the same for B platoons stepped together on B roads of one SUMO simulation, the
+  Python-controlled batch through SWIG and through the C++ fast step against the batched floor (target >= 0.8
+  through the fast step).
 * :func:`bench_controllers`: sim-steps per second of every controller beside the floor, and the projected
   paper-scale wall time.
 * :func:`bench_akhcfs_latency`: AK-HCFS decision latency on recorded platoon states.
@@ -27,6 +30,7 @@ from akhcfs_sumo.scenarios import mixed_scenarios
 from akhcfs_sumo.sim.backend import make_backend
 from akhcfs_sumo.sim.batch import DEFAULT_SLOTS, Job, run_batch, run_floor_batch
 from akhcfs_sumo.sim.cosim import SumoPlatoon
+from akhcfs_sumo.sim.fast_step import ENV, fallbacks, forced_off, load_extension
 from akhcfs_sumo.sim.run import head_start_position, run_event
 from akhcfs_sumo.vehicles.platoon import PlatoonState, initial_state
 
@@ -80,33 +84,55 @@ def bench_batch_vs_floor(n_events: int = 20, repeats: int = 3,
                          slot_counts: tuple[int, ...] = (1, 8, 16, 32, 64)) -> dict[str, Any]:
     """Python-controlled CACC batched against the batched SUMO-only floor, for several batch sizes B.
 
-    Both step the same runs (every test event x 15 scenarios) through B roads of the batch network, refilling a
+    All step the same runs (every test event x 15 scenarios) through B roads of the batch network, refilling a
     road when its run ends; the Python side decides every AV (:func:`~akhcfs_sumo.sim.batch.run_batch`, no
-    emissions), the floor leaves every follower to SUMO's models (:func:`~akhcfs_sumo.sim.batch.run_floor_batch`).
-    Interleaved repetitions, medians; the B with the most Python CACC steps/s is reported as the best.
+    emissions), once with libsumo's calls through SWIG one by one (``fast=False``) and once through the C++ fast
+    step (:mod:`akhcfs_sumo.sim.fast_step`, the same runs), the floor leaves every follower to SUMO's models
+    (:func:`~akhcfs_sumo.sim.batch.run_floor_batch`). Interleaved repetitions, medians; the ratios are Python
+    CACC steps/s over the floor's (target >= 0.8 through the fast step). Where the fast step is unavailable its
+    columns are left out and ``fast_step`` says why. The B with the most Python CACC steps/s is reported as the
+    best.
     """
     cfg = Config()
     events = shipped_test_events(n_events)
     jobs = [Job(e, sc) for e in events for sc in mixed_scenarios(4)]
     ctl = make_controller("cacc", cfg)
-    list(run_batch(jobs[:4], lambda j: ctl, cfg, slots=4))  # warm-up: SUMO start, kernels
+    why = load_extension()
+    fast = not isinstance(why, str) and not forced_off()
+    for f in ((False, True) if fast else (False,)):
+        list(run_batch(jobs[:4], lambda j: ctl, cfg, slots=4, fast=f))  # warm-up: SUMO start, kernels
+    fast = fast and not fallbacks()
     rows = []
     for b in slot_counts:
-        t_py, t_fl, steps, fsteps = [], [], 0, 0
+        t_py, t_fast, t_fl, steps, fsteps = [], [], [], 0, 0
         for _ in range(repeats):
             t0 = time.perf_counter()
-            steps = sum(r.steps for _, r in run_batch(jobs, lambda j: ctl, cfg, slots=b))
+            steps = sum(r.steps for _, r in run_batch(jobs, lambda j: ctl, cfg, slots=b, fast=False))
             t_py.append(time.perf_counter() - t0)
+            if fast:
+                t0 = time.perf_counter()
+                fast_steps = sum(r.steps for _, r in run_batch(jobs, lambda j: ctl, cfg, slots=b))
+                t_fast.append(time.perf_counter() - t0)
+                assert fast_steps == steps, (fast_steps, steps)  # the same runs
             t0 = time.perf_counter()
             fsteps = run_floor_batch(jobs, cfg, slots=b)
             t_fl.append(time.perf_counter() - t0)
         py, fl = steps / statistics.median(t_py), fsteps / statistics.median(t_fl)
-        rows.append({"slots": b, "python_cacc_steps_per_s": round(py), "sumo_only_steps_per_s": round(fl),
-                     "ratio": round(py / fl, 3)})
-    best = max(rows, key=lambda r: r["python_cacc_steps_per_s"])
+        row: dict[str, Any] = {"slots": b, "python_cacc_steps_per_s": round(py), "sumo_only_steps_per_s": round(fl),
+                               "ratio": round(py / fl, 3)}
+        if fast:
+            fa = steps / statistics.median(t_fast)
+            row.update(fast_cacc_steps_per_s=round(fa), ratio_fast=round(fa / fl, 3))
+        rows.append(row)
+    fast = fast and not fallbacks()
+    best = max(rows, key=lambda r: r.get("fast_cacc_steps_per_s", r["python_cacc_steps_per_s"]))
     return {"events": len(events), "scenarios": 15, "runs": len(jobs), "steps": fsteps, "repeats": repeats,
-            "by_slots": rows, "best_slots": best["slots"], "default_slots": DEFAULT_SLOTS,
-            "note": "ratio = Python CACC steps/s over SUMO-only steps/s at the same batch size"}
+            "by_slots": rows if fast else [{k: v for k, v in r.items() if "fast" not in k} for r in rows],
+            "best_slots": best["slots"], "default_slots": DEFAULT_SLOTS, "target_ratio_fast": 0.8,
+            "fast_step": "used" if fast else (why if isinstance(why, str) else
+                                              "; ".join(fallbacks()) or f"forced off ({ENV}=0)"),
+            "note": "ratio = Python CACC steps/s over SUMO-only steps/s at the same batch size; ratio_fast the same "
+                    "through the C++ fast step"}
 
 
 def bench_controllers(n_events: int = 6, controllers: tuple[str, ...] = ("cacc", "td3", "hcfs", "akhcfs"),

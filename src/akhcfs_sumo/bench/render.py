@@ -27,17 +27,31 @@ def _cosim(c: dict[str, Any]) -> list[str]:
 
 
 def _batch(b: dict[str, Any]) -> list[str]:
+    fast = any("fast_cacc_steps_per_s" in r for r in b["by_slots"])
     lines = ["## Many platoons per SUMO simulation: Python-controlled CACC vs SUMO-only, by batch size", "",
              f"{b['runs']} runs ({b['events']} test events x {b['scenarios']} scenarios, {b['steps']:,} steps), "
              f"median of {b['repeats']} interleaved repetitions per batch size B. Python CACC decides every AV every "
              "step, reads every vehicle's position and speed back and keeps the trace (no emissions); the floor "
              "steps the same platoons on the same roads, refilled the same way, with every follower on SUMO's "
-             "own models and only the heads' replay set.", "",
-             "| B | Python CACC steps/s | SUMO-only steps/s | ratio |", "|---|---|---|---|"]
-    for r in b["by_slots"]:
-        lines.append(f"| {r['slots']} | {r['python_cacc_steps_per_s']:,} | {r['sumo_only_steps_per_s']:,} | "
-                     f"{r['ratio']} |")
+             "own models and only the heads' replay set."]
+    if fast:
+        lines += ["", "The Python-controlled batch runs twice: libsumo's calls through SWIG one by one, and through the C++ "
+                      "fast step (`sim/fast_step.py`, `csrc/fast_step.cpp`: the speeds set, the step and the reads "
+                      "in one call, the same runs bit for bit).", "",
+                  "| B | Python CACC, SWIG [steps/s] | Python CACC, C++ fast step [steps/s] | SUMO-only [steps/s] | "
+                  "ratio, SWIG | ratio, fast step |", "|---|---|---|---|---|---|"]
+        for r in b["by_slots"]:
+            lines.append(f"| {r['slots']} | {r['python_cacc_steps_per_s']:,} | {r['fast_cacc_steps_per_s']:,} | "
+                         f"{r['sumo_only_steps_per_s']:,} | {r['ratio']} | {r['ratio_fast']} |")
+    else:
+        lines += ["", "| B | Python CACC steps/s | SUMO-only steps/s | ratio |", "|---|---|---|---|"]
+        for r in b["by_slots"]:
+            lines.append(f"| {r['slots']} | {r['python_cacc_steps_per_s']:,} | {r['sumo_only_steps_per_s']:,} | "
+                         f"{r['ratio']} |")
     lines += ["", f"Fastest Python CACC at B = {b['best_slots']} (the default is {b['default_slots']})."]
+    if "target_ratio_fast" in b:
+        lines[-1] += f" Target: ratio >= {b['target_ratio_fast']} through the C++ fast step" + (
+            "." if fast else f"; the fast step was not measured: {b.get('fast_step', 'unavailable')}.")
     return lines
 
 

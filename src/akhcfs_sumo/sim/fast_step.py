@@ -37,6 +37,11 @@ PROBE_LANES = ("road0_0", "road63_0")
 _noted: set[str] = set()
 
 
+def fallbacks() -> list[str]:
+    """The reasons this process fell back to the Python path so far (each said once on stderr)."""
+    return sorted(_noted)
+
+
 def forced_off() -> bool:
     """True when the environment forces the pure-Python path (``AKHCFS_FAST_STEP=0``)."""
     return os.environ.get(ENV, "").strip() == "0"
