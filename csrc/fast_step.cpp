@@ -12,6 +12,7 @@
 
 #include <cstdint>
 #include <exception>
+#include <stdexcept>
 #include <string>
 #include <tuple>
 #include <utility>
@@ -64,19 +65,21 @@ public:
 
     // The buffers of a batch: the next speeds (B, NV) and the read-back outputs (capacity: vehicles at once).
     void bind(In2 v_next, Out1 x, Out1 v, Out1 fuel, Out1 co2) {
-        if (x.shape(0) != v.shape(0) || fuel.shape(0) != x.shape(0) || co2.shape(0) != x.shape(0)) {
-            throw nb::value_error("the read-back buffers must have one length");
-        }
-        v_next_ = std::move(v_next);
-        x_ = std::move(x);
-        v_ = std::move(v);
-        fuel_ = std::move(fuel);
-        co2_ = std::move(co2);
-        bound_ = true;
-        set_ids_.clear();
-        read_ids_.clear();
-        human_ids_.clear();
-        set_at_.clear();
+        guarded(error_, "C++ fast step: bind", [&]() {
+            if (x.shape(0) != v.shape(0) || fuel.shape(0) != x.shape(0) || co2.shape(0) != x.shape(0)) {
+                throw std::invalid_argument("the read-back buffers must have one length");
+            }
+            v_next_ = std::move(v_next);
+            x_ = std::move(x);
+            v_ = std::move(v);
+            fuel_ = std::move(fuel);
+            co2_ = std::move(co2);
+            bound_ = true;
+            set_ids_.clear();
+            read_ids_.clear();
+            human_ids_.clear();
+            set_at_.clear();
+        });
     }
 
     // The flat order of the step's calls: scripted vehicles (ids, flat index b * NV + i into v_next), every
@@ -84,36 +87,39 @@ public:
     // as set.
     void layout(std::vector<std::string> set_ids, Index1 set_at, std::vector<std::string> read_ids,
                 std::vector<std::string> human_ids, double v_max) {
-        if (!bound_) {
-            throw nb::value_error("bind() the batch's buffers before layout()");
-        }
-        if (set_at.shape(0) != set_ids.size()) {
-            throw nb::value_error("one flat index per set speed");
-        }
-        if (read_ids.size() > x_.shape(0) || human_ids.size() > read_ids.size()) {
-            throw nb::value_error("more vehicles than the bound buffers hold");
-        }
-        const std::int64_t n_flat = static_cast<std::int64_t>(v_next_.size());
-        set_at_.assign(set_at.data(), set_at.data() + set_at.shape(0));
-        for (std::int64_t k : set_at_) {
-            if (k < 0 || k >= n_flat) {
-                throw nb::value_error("a flat index outside the next-speed array");
+        guarded(error_, "C++ fast step: layout", [&]() {
+            if (!bound_) {
+                throw std::logic_error("bind() the batch's buffers before layout()");
             }
-        }
-        set_ids_ = std::move(set_ids);
-        read_ids_ = std::move(read_ids);
-        human_ids_ = std::move(human_ids);
-        v_max_ = v_max;
+            if (set_at.shape(0) != set_ids.size()) {
+                throw std::invalid_argument("one flat index per set speed");
+            }
+            if (read_ids.size() > x_.shape(0) || human_ids.size() > read_ids.size()) {
+                throw std::invalid_argument("more vehicles than the bound buffers hold");
+            }
+            const std::int64_t n_flat = static_cast<std::int64_t>(v_next_.size());
+            std::vector<std::int64_t> at(set_at.data(), set_at.data() + set_at.shape(0));
+            for (std::int64_t k : at) {
+                if (k < 0 || k >= n_flat) {
+                    throw std::invalid_argument("a flat index outside the next-speed array");
+                }
+            }
+            set_at_ = std::move(at);
+            set_ids_ = std::move(set_ids);
+            read_ids_ = std::move(read_ids);
+            human_ids_ = std::move(human_ids);
+            v_max_ = v_max;
+        });
     }
 
     // One step: the set speeds, Simulation::step, the read-back. Returns (humans_only, values read per
     // quantity, colliding vehicles). With humans_only (every set speed in [0, v_max]) only the humans'
     // positions and speeds are read, else every vehicle's; fuel and CO2 of every vehicle when `energy`.
     std::tuple<bool, std::size_t, int> step(bool energy) {
-        if (!bound_) {
-            throw nb::value_error("bind() and layout() before step()");
-        }
         return guarded(error_, "SUMO failed in a batch step (C++ fast step)", [&]() {
+            if (!bound_) {
+                throw std::logic_error("bind() and layout() before step()");
+            }
             const double* vn = v_next_.data();
             bool humans_only = true;
             for (std::size_t j = 0; j < set_ids_.size(); ++j) {
@@ -195,6 +201,7 @@ NB_MODULE(_fast_step, m) {
     m.attr("LIBSUMO_VERSION") = AKHCFS_LIBSUMO_VERSION;
     m.attr("HEADERS_VERSION") = AKHCFS_HEADERS_VERSION;
     m.attr("ABI_VERSION") = 1;
+    nb::set_leak_warnings(false);  // a Stepper still referenced at interpreter exit is not a leak worth a line
     nb::class_<Stepper>(m, "Stepper")
         .def(nb::init<nb::object>(), nb::arg("error"))
         .def("bind", &Stepper::bind, nb::arg("v_next"), nb::arg("x"), nb::arg("v"), nb::arg("fuel"), nb::arg("co2"))

@@ -213,6 +213,9 @@ def test_a_cpp_exception_is_a_sumo_error_with_a_clear_message(cfg: Config,
 
     with pytest.raises(SumoError, match=r"SUMO refused a read \(C\+\+ fast step\): Vehicle 'no_such' is not known"):
         st.read(["no_such"])
+    fresh = fast_step.load_extension().Stepper(SumoError)  # type: ignore[union-attr]
+    with pytest.raises(SumoError, match=r"\(C\+\+ fast step\): bind\(\) and layout\(\) before step\(\)"):
+        fresh.step(False)  # a C++ exception of the extension's own (std::logic_error)
 
 
 def test_make_setup_builds_the_extension():
