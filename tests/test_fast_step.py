@@ -186,6 +186,33 @@ def test_fallback_when_the_extension_sees_another_simulation(cfg: Config, monkey
     assert fast_step.open_stepper(roads.ls) is not None
 
 
+@needs_extension
+def test_a_libsumo_step_listener_keeps_the_python_path(cfg: Config, monkeypatch: pytest.MonkeyPatch,
+                                                       capsys: pytest.CaptureFixture[str],
+                                                       steppers: list[CountingStepper | None]):
+    """libsumo's step listeners run in its Python simulationStep only: with one registered, no fast step."""
+    import traci
+
+    ls = batch_mod.libsumo_module()
+    monkeypatch.setattr(fast_step, "_noted", set())
+    calls: list[float] = []
+
+    class Listener(traci.StepListener):  # type: ignore[misc]
+        def step(self, t: float = 0) -> bool:
+            calls.append(t)
+            return True
+
+    lid = ls.addStepListener(Listener())
+    try:
+        jobs = [Job(e, "HAAA", 0, 20) for e in test_events(1)]
+        assert len(list(run_batch(jobs, lambda j: make_controller("cacc", cfg), cfg, slots=1))) == 1
+    finally:
+        ls.removeStepListener(lid)
+    assert steppers == [None] and len(calls) == 20
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "step listeners" in err[0], err
+
+
 def test_the_environment_forces_the_python_path(cfg: Config, monkeypatch: pytest.MonkeyPatch,
                                                 capsys: pytest.CaptureFixture[str],
                                                 steppers: list[CountingStepper | None]):

@@ -35,9 +35,9 @@ def _batch(b: dict[str, Any]) -> list[str]:
              "steps the same platoons on the same roads, refilled the same way, with every follower on SUMO's "
              "own models and only the heads' replay set."]
     if fast:
-        lines += ["", "The Python-controlled batch runs twice: libsumo's calls through SWIG one by one, and through the C++ "
-                      "fast step (`sim/fast_step.py`, `csrc/fast_step.cpp`: the speeds set, the step and the reads "
-                      "in one call, the same runs bit for bit).", "",
+        lines += ["", "The Python-controlled batch runs twice: libsumo's calls through SWIG one by one, and through "
+                      "the C++ fast step (`sim/fast_step.py`, `csrc/fast_step.cpp`: the speeds set, the step and the "
+                      "reads in one call, the same runs bit for bit).", "",
                   "| B | Python CACC, SWIG [steps/s] | Python CACC, C++ fast step [steps/s] | SUMO-only [steps/s] | "
                   "ratio, SWIG | ratio, fast step |", "|---|---|---|---|---|---|"]
         for r in b["by_slots"]:

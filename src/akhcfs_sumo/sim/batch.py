@@ -259,7 +259,7 @@ def run_batch(jobs: Iterable[Job], make: Callable[[Job], Controller], cfg: Confi
         done: list[tuple[int, int, str]] = []  # (slot, follower or 0, collision source or "")
         if layout is None:  # slots changed: runs with nothing to step (max_steps 0) end at once
             done += [(b, 0, "") for b in range(slots) if held[b] is not None and not s.active[b]]
-        if not done and s.active.any():
+        if not done and (layout is not None or s.active.any()):  # a layout exists only while a slot is active
             assert decider is not None
             decider.decide(s)
             prepare(s, lag)

@@ -87,9 +87,14 @@ def open_stepper(ls: Any) -> Any | None:
 
     None when :func:`forced_off` (silently) or when the extension is unavailable or fails its check (one line on
     stderr). The check: the extension's libsumo is loaded, of the same version, at the same time, and reads the
-    same lane lengths as ``ls``.
+    same lane lengths as ``ls``; and ``ls`` has no step listener or trace file (``libsumo.simulationStep`` runs
+    those in Python, the C++ step would skip them).
     """
     if forced_off():
+        return None
+    manager = getattr(ls, "_stepManager", None)  # libsumo's Python-side step listeners and tracing
+    if getattr(manager, "_stepListeners", None) or getattr(manager, "_traceFile", None):
+        note_fallback("libsumo has step listeners or tracing, which only its Python simulationStep runs")
         return None
     mod = load_extension()
     if isinstance(mod, str):
