@@ -6,7 +6,8 @@ Approach (offline, and nothing written outside temporary folders):
    untracked, not ignored files), so the wheel is built from what is being tested, and the build hook's ``git
    describe`` sees the same commit and dirtiness; the build's ``build/`` and ``*.egg-info`` land in that folder.
 2. ``pip wheel --no-deps --no-build-isolation --no-index`` builds the wheel with this venv's setuptools (the
-   ``setup.py`` hook copies the resource folders and writes ``_build_info.json``).
+   ``setup.py`` hook copies the resource folders and writes ``_build_info.json``, and compiles the batch driver's
+   C++ fast step where this venv has nanobind: the wheel holds it exactly then, the sdist its sources only).
 3. ``python -m venv --without-pip`` makes an empty environment; this venv's pip installs the wheel into it
    (``pip --python <new> install --no-deps``). The dependencies (torch, SUMO, numba, ...) are reused, not
    downloaded: a ``.pth`` file in the new site-packages appends this venv's site-packages to ``sys.path``. A path
@@ -17,7 +18,8 @@ Approach (offline, and nothing written outside temporary folders):
 4. ``akhcfs experiment --scenario HAAA --controller cacc --events 2`` runs from a working folder outside the
    checkout, with HOME, TMPDIR, caches, numba's cache and Python's bytecode prefix pointed into the temporary
    folder; the results must appear under that folder, and the checkout's resource folders and results stay as
-   they were.
+   they were. Its batched runs go through the installed fast step, or, without one, say in one stderr line that
+   they run on the Python path.
 """
 
 from __future__ import annotations
@@ -118,8 +120,15 @@ def build(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
             (src / rel).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(REPO_ROOT / rel, src / rel)
     wheel = _build_wheel(src, tmp / "dist", tmp)
+    # the C++ fast step is built into the wheel where the building environment has nanobind (setup.py)
+    probe = "import importlib.util as u; print(u.find_spec('nanobind') is not None)"
+    fast = _run([sys.executable, "-c", probe], cwd=tmp, env=_sandbox_env(tmp)).stdout.strip() == "True"
     return {"tmp": tmp, "source": src, "wheel": wheel, "head": _git("rev-parse", "HEAD", cwd=src).strip(),
-            "before": before}
+            "before": before, "fast_step": fast}
+
+
+def _fast_step_in(names: list[str]) -> list[str]:
+    return [n for n in names if n.startswith(f"{PKG}/sim/_fast_step") and n.endswith(".so")]
 
 
 def _resources_in(names: list[str], prefix: str) -> dict[str, str]:
@@ -137,6 +146,7 @@ def test_wheel_carries_the_resources_and_no_results(build):
             assert z.read(name) == (build["source"] / rel).read_bytes(), rel
         info = json.loads(z.read(f"{PKG}/_build_info.json"))
         assert f"{PKG}/py.typed" in names and f"{PKG}/cli/__init__.py" in names
+        assert len(_fast_step_in(names)) == int(build["fast_step"]), _fast_step_in(names)
     assert info["version"] == "0.1.0"
     assert info["git_commit"] == build["head"]
     assert info["git_describe"].startswith(build["head"][:12])
@@ -149,6 +159,8 @@ def test_sdist_hands_the_resources_and_the_version_to_its_wheel(build):
     with tarfile.open(tarball) as t:
         members = [m.name for m in t.getmembers()]
         assert not [n for n in members if any(f in n for f in FORBIDDEN)]
+        assert {"csrc/fast_step.cpp", "csrc/nanobind_core.cpp"} <= {n.split("/", 1)[-1] for n in members}
+        assert not [n for n in members if n.endswith(".so")]
         t.extractall(tmp / "unpacked", filter="data")
     (root,) = (tmp / "unpacked").iterdir()
     assert (root / "akhcfs_build_info.json").is_file() and not (root / ".git").exists()
@@ -156,6 +168,7 @@ def test_sdist_hands_the_resources_and_the_version_to_its_wheel(build):
     with zipfile.ZipFile(wheel) as a, zipfile.ZipFile(build["wheel"]) as b:
         assert _resources_in(a.namelist(), f"{PKG}/_resources/") == _resources_in(b.namelist(), f"{PKG}/_resources/")
         info_a, info_b = (json.loads(z.read(f"{PKG}/_build_info.json")) for z in (a, b))
+        assert len(_fast_step_in(a.namelist())) == int(build["fast_step"])
     assert info_a == info_b and info_a["git_commit"] == build["head"]
 
 
@@ -199,6 +212,9 @@ def test_installed_wheel_runs_an_experiment_outside_the_checkout(build):
                  "--events", "2"], cwd=work, env=env)
     out = work / "experiments" / "results" / "cacc_HAAA_2ev"  # --events 2: the scope is in the name
     assert str(purelib) not in proc.stdout, proc.stdout
+    # batched runs: through the installed C++ fast step, else on the Python path with its one line saying so
+    fallback = [ln for ln in proc.stderr.splitlines() if "batch steps through the Python path" in ln]
+    assert len(fallback) == int(not build["fast_step"]), proc.stderr[-2000:]
     df = pd.read_csv(out / "results.csv")
     assert df["event_id"].nunique() == 2 and set(df["scenario"]) == {"HAAA"} and len(df) == 2 * 4
     record = json.loads((out / "run.json").read_text())
