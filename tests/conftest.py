@@ -24,6 +24,7 @@ import pytest  # noqa: E402
 from akhcfs_sumo.config import Config  # noqa: E402
 from akhcfs_sumo.data.events import Event  # noqa: E402
 from akhcfs_sumo.paths import DEFAULT_CATALOGUE  # noqa: E402
+from akhcfs_sumo.sim import fast_step  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 WATCHED = ("experiments/results", "runs")
@@ -55,6 +56,16 @@ def _stat(p: Path) -> tuple[int, int]:
     except OSError:
         return (-1, -1)
     return (st.st_mtime_ns, st.st_size)
+
+
+def pytest_report_header(config: pytest.Config) -> str:
+    """Whether batches run through the C++ fast step; if not, why (said here once, not in whichever test's
+    stderr first runs a batch: tests/test_fast_step.py checks the line itself)."""
+    why = fast_step.load_extension()
+    if isinstance(why, str):
+        fast_step.said_elsewhere(why)
+        return f"akhcfs: batch steps through the Python path: {why}"
+    return "akhcfs: batch steps through the C++ fast step"
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:

@@ -37,6 +37,11 @@ PROBE_LANES = ("road0_0", "road63_0")
 _noted: set[str] = set()
 
 
+def said_elsewhere(reason: str) -> None:
+    """Count ``reason`` as said: a caller that reports it its own way (the test session's header) wants no line."""
+    _noted.add(reason)
+
+
 def fallbacks() -> list[str]:
     """The reasons this process fell back to the Python path so far (each said once on stderr)."""
     return sorted(_noted)
