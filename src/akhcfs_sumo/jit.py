@@ -9,8 +9,9 @@ formula's twin, so a kernel never calls back into Python while its source exists
 
 Each twin is compiled once, as a function of its own (numba's default ``inline="never"``), and its callers link
 its machine-level code, where LLVM inlines it as it sees fit; only the few small elementwise formulas marked
-``@formula(inline=True)`` are inlined at numba's IR level, so that the loops calling them vectorise. Inlining at numba's IR level instead
-(``inline="always"``) deep-copies and re-types every callee's IR into every caller, transitively: the AK-HCFS
+``@formula(inline=True)`` are inlined at numba's IR level, so that the loops calling them vectorise. Inlining at
+numba's IR level instead (``inline="always"``) deep-copies and re-types every callee's IR into every caller,
+transitively: the AK-HCFS
 kernels then took about ten minutes and 10 GB to compile in a fresh environment, against about 20 s and under
 1 GB this way, with the same bits (docs/architecture.md, "Compiled kernels").
 
@@ -18,8 +19,9 @@ The twin runs the same source with the same IEEE operations (no ``fastmath``), s
 ``tests/test_jit.py`` checks a formula and its twin agree to the last bit.
 
 numba's on-disk cache checks only the timestamp of the file that defines a compiled function, while a twin's
-cached code holds the formulas it links from other files. So each twin's cache name carries a digest of the source files of every
-formula it reaches: editing any of them recompiles the twins that use it instead of loading stale code.
+cached code holds the formulas it links from other files. So each twin's cache name carries a digest of the source
+files of every formula it reaches: editing any of them recompiles the twins that use it instead of loading stale
+code.
 """
 
 from __future__ import annotations
