@@ -43,14 +43,13 @@ help:
 	@echo "make bench | lint | setup | net | data"
 
 # The last step builds the batch driver's C++ fast step in place (csrc/, nanobind from [dev], against the venv's
-# libsumo); where it cannot be built, batches run on the pure-Python path and say so on stderr.
+# libsumo), saying so in one line; where it cannot be built, batches run on the pure-Python path and say so.
 $(STAMP): pyproject.toml setup.py csrc/fast_step.cpp csrc/nanobind_core.cpp
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet "$(TORCH)"
 	$(PY) -m pip install --quiet -e '.[dev]'
-	@echo "Building the C++ fast step of the batch driver (csrc/fast_step.cpp -> src/akhcfs_sumo/sim/_fast_step*.so)"
-	$(PY) setup.py --quiet build_ext --inplace
+	@$(PY) setup.py --quiet build_ext --inplace
 	touch $(STAMP)
 
 setup: $(STAMP)
