@@ -34,7 +34,7 @@ DATA_ARG = $(if $(DATA),--data $(DATA))
 
 help:
 	@echo "make experiment SCENARIO=HAAA CONTROLLER=cacc [EVENTS=N]   headless runs of every test event"
-	@echo "  DATA=us101 (the paper's site) | i80 (default) | PATH     on experiment, gui, evaluate"
+	@echo "  DATA=us101 (the paper's site) | openacc | i80 (default) | PATH   on experiment, gui, evaluate"
 	@echo "make test                                                  the whole test suite (slow tests too)"
 	@echo "make gui SCENARIO=HAAA EVENT=<id>                          one run in sumo-gui"
 	@echo "make evaluate [EVENTS=N WORKERS=2 BACKEND=process|ray]       the paper-scale sweep and its report"
@@ -101,7 +101,7 @@ net: $(STAMP)
 	cd sumo_net && ../$(VENV)/bin/netconvert -c netconvert.netccfg
 	cd sumo_net && ../$(PY) make_roads.py && ../$(VENV)/bin/netconvert -c roads.netccfg
 
-# Rebuild the shipped catalogues (I-80 and US-101) from the dev sources in ../shared (not needed to run anything).
+# Rebuild the shipped catalogues (I-80, US-101, OpenACC) from the dev sources in ../shared (not needed to run anything).
 data: $(STAMP)
 	$(AKHCFS) data build
 

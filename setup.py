@@ -39,6 +39,7 @@ RESOURCES: dict[str, tuple[str, ...]] = {
     # the shipped event catalogue with its manifest and split
     "data/catalogue": ("*.csv", "*.npz", "*.json"),
     "data/us101": ("*.csv", "*.npz", "*.json"),
+    "data/openacc": ("*.csv", "*.npz", "*.json"),
 }
 """source folder (relative to the repository root) -> file patterns copied into the wheel; MANIFEST.in lists the same"""
 

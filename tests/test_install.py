@@ -47,6 +47,8 @@ REQUIRED = {  # what a run needs, under akhcfs_sumo/_resources/
     "experiments/default.yaml",
     "data/catalogue/events.csv", "data/catalogue/leader.npz", "data/catalogue/split.csv",
     "data/catalogue/MANIFEST.json",
+    "data/openacc/events.csv", "data/openacc/leader.npz", "data/openacc/split.csv", "data/openacc/MANIFEST.json",
+    "data/openacc/reference.npz", "data/openacc/followers.csv",
 }
 FORBIDDEN = ("experiments/results", "td3_train_log.csv", "td3_train.json", "td3_learning_curve.png",
              "akhcfs_ablation.py", "sumo_net/probe.py", "__pycache__", ".pyc")

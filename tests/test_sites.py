@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -74,3 +75,26 @@ def test_sites_command_writes_the_page(tmp_path: Path, capsys) -> None:
     assert "| TD3 | 0 / 150 [0, 0] | 3 / 150 [" in text and "US-101" in text
     assert main(["sites", "--names", "sites_a"]) == 2
     assert "at least two sweep names" in capsys.readouterr().err
+
+
+def test_three_sites_by_default(tmp_path: Path, capsys, monkeypatch) -> None:
+    import akhcfs_sumo.cli.report as cli_report
+    from akhcfs_sumo.cli import SITE_SWEEPS, main
+    from akhcfs_sumo.report.sites import site_labels
+
+    assert site_labels(SITE_SWEEPS) == dict(zip(SITE_SWEEPS, ("I-80", "US-101", "OpenACC"), strict=True))
+    monkeypatch.setattr(cli_report, "RESULTS_DIR", tmp_path)
+    _small_sweep(tmp_path, "evaluation", 0)
+    _small_sweep(tmp_path, "evaluation_us101", 2)
+    assert main(["sites"]) == 0  # the OpenACC evaluation not run yet: left out with a note
+    assert "evaluation_openacc has no sweep yet (make evaluate DATA=openacc STRESS=0)" in capsys.readouterr().err
+    assert (tmp_path / "sites.md").read_text().startswith("# Two sites: I-80 and US-101\n")
+    _small_sweep(tmp_path, "evaluation_openacc", 5)
+    assert main(["sites"]) == 0
+    text = (tmp_path / "sites.md").read_text()
+    assert text.startswith("# Three sites: I-80, US-101 and OpenACC\n")
+    assert "| TD3 | 0 / 150 [0, 0] | 2 / 150 [" in text and "| 5 / 150 [" in text
+    shutil.rmtree(tmp_path / "evaluation_us101")
+    shutil.rmtree(tmp_path / "evaluation_openacc")
+    assert main(["sites"]) == 2
+    assert "only 1 of the site evaluations" in capsys.readouterr().err

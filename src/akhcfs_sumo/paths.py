@@ -1,8 +1,9 @@
 """Locations of the files that ship with the project (network, configs, policy, catalogue) and of the results.
 
-The repository's top-level folders ``sumo_net/``, ``controllers/``, ``experiments/`` and ``data/catalogue/`` are the
-canonical sources. A built wheel carries copies of what a run needs inside the package (``akhcfs_sumo/_resources/``,
-copied by the build hook in ``setup.py``); an installed package finds them through :mod:`importlib.resources`.
+The repository's top-level folders ``sumo_net/``, ``controllers/``, ``experiments/`` and the catalogues
+(``data/catalogue/``, ``data/us101/``, ``data/openacc/``) are the canonical sources. A built wheel carries copies
+of what a run needs inside the package (``akhcfs_sumo/_resources/``, copied by the build hook in ``setup.py``); an
+installed package finds them through :mod:`importlib.resources`.
 In a checkout (editable install: no copies are built) the package reads the repository folders.
 
 Results are written to :data:`RESULTS_DIR`: ``experiments/results/`` of the checkout, or ``experiments/results``
@@ -48,8 +49,13 @@ DEFAULT_CATALOGUE = REPO_ROOT / "data" / "catalogue"
 US101_CATALOGUE = REPO_ROOT / "data" / "us101"
 """The shipped US-101 catalogue (the paper's site), built from the raw slice (``data/us101/MANIFEST.json``)."""
 
-CATALOGUES: dict[str, Path] = {"i80": DEFAULT_CATALOGUE, "us101": US101_CATALOGUE}
-"""Shipped catalogues by name: ``--data i80`` (the default) or ``--data us101`` (``DATA=us101`` in the Makefile)."""
+OPENACC_CATALOGUE = REPO_ROOT / "data" / "openacc"
+"""The shipped OpenACC catalogue (real 5-car platoons on the AstaZero track, production ACCs and people; its
+recorded followers in ``reference.npz`` / ``followers.csv``; ``docs/openacc.md``)."""
+
+CATALOGUES: dict[str, Path] = {"i80": DEFAULT_CATALOGUE, "us101": US101_CATALOGUE, "openacc": OPENACC_CATALOGUE}
+"""Shipped catalogues by name: ``--data i80`` (the default), ``--data us101`` or ``--data openacc`` (``DATA=us101``
+in the Makefile)."""
 
 EXPERIMENTS_DIR = REPO_ROOT / "experiments"
 """Experiment configs (``default.yaml``); read-only when installed: results go to :data:`RESULTS_DIR`."""

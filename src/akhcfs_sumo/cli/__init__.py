@@ -158,8 +158,8 @@ class DataPath(str):
         return obj
 
 
-CATALOGUE_NAMES = ("i80", "us101")
-"""the shipped catalogues' names (``--data us101``; :data:`akhcfs_sumo.paths.CATALOGUES`)"""
+CATALOGUE_NAMES = ("i80", "us101", "openacc")
+"""the shipped catalogues' names (``--data us101``, ``--data openacc``; :data:`akhcfs_sumo.paths.CATALOGUES`)"""
 
 RECONSTRUCT_METHODS = ("emd-butterworth", "butterworth", "none")
 """``--reconstruct`` choices (checked against :data:`akhcfs_sumo.data.reconstruction.METHODS` by the tests)"""
@@ -277,15 +277,20 @@ def add_study_parser(sub: Any) -> argparse.ArgumentParser:
     return st
 
 
+SITE_SWEEPS = ("evaluation", "evaluation_us101", "evaluation_openacc")
+"""the evaluations of the three shipped sites (I-80, US-101, OpenACC), the default of ``akhcfs sites --names``"""
+
+
 def add_sites_parser(sub: Any) -> argparse.ArgumentParser:
-    """Add the ``sites`` subcommand (``akhcfs sites``): evaluations of two catalogues side by side."""
+    """Add the ``sites`` subcommand (``akhcfs sites``): evaluations of two or more catalogues side by side."""
     si: argparse.ArgumentParser = sub.add_parser(
-        "sites", help="two or more evaluations side by side (e.g. I-80 and US-101): collisions, TTC, jerk, speed",
+        "sites", help="two or more evaluations side by side (I-80, US-101, OpenACC): collisions, TTC, jerk, speed",
         description="One markdown page comparing the recorded-event runs of evaluation sweeps (each folder "
                     "experiments/results/<name>): events and leader speeds per site, and per controller the "
                     "collisions and AV metrics with 95 % bootstrap intervals over each site's events.")
-    si.add_argument("--names", default="evaluation,evaluation_us101",
-                    help="comma list of sweep names (default evaluation,evaluation_us101)")
+    si.add_argument("--names", default=None,
+                    help=f"comma list of sweep names (default {','.join(SITE_SWEEPS)}: the three sites; a default "
+                         "sweep not run yet is left out with a note)")
     si.add_argument("--out", default=None, metavar="FILE", help="where to write (default experiments/results/sites.md)")
     si.set_defaults(func=Command("sites"))
     return si
@@ -381,10 +386,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser("data", help="build, describe or list event catalogues")
     dsub = d.add_subparsers(dest="data_cmd", required=True, metavar="ACTION")
-    b = dsub.add_parser("build", help="rebuild the shipped catalogues (I-80, US-101) from the dev sources in ../shared")
-    b.add_argument("--shared", default=str(DEFAULT_SHARED), help="folder holding data/ngsim/ (default ../shared)")
+    b = dsub.add_parser("build", help="rebuild the shipped catalogues (I-80, US-101, OpenACC) from the dev sources in "
+                                      "../shared")
+    b.add_argument("--shared", default=str(DEFAULT_SHARED),
+                   help="folder holding data/ngsim/ and data/openacc_astazero/ (default ../shared)")
     b.add_argument("--catalogue", choices=("all", *CATALOGUE_NAMES), default="all",
-                   help="which shipped catalogue to build (default all: data/catalogue and data/us101)")
+                   help="which shipped catalogue to build (default all: data/catalogue, data/us101 and "
+                        "data/openacc)")
     b.add_argument("--out", default=None, help="catalogue folder to write (with one --catalogue; default: the "
                                                "shipped folder)")
     b.add_argument("--seed", type=int, default=0, help="seed of the train/test split")

@@ -15,6 +15,7 @@ import pandas as pd
 from akhcfs_sumo.cli.common import DEFAULT_DATA
 from akhcfs_sumo.data.build import build_default_catalogue, load_data
 from akhcfs_sumo.data.events import Catalogue
+from akhcfs_sumo.data.openacc import build_openacc_catalogue
 from akhcfs_sumo.data.us101 import build_us101_catalogue
 from akhcfs_sumo.errors import DataError, UserError
 from akhcfs_sumo.io import atomic_write_text
@@ -111,9 +112,10 @@ def run(args: argparse.Namespace) -> int:
     if args.data_cmd == "build":
         names = list(CATALOGUES) if args.catalogue == "all" else [args.catalogue]
         if args.out is not None and len(names) > 1:
-            raise UserError("--out needs one --catalogue (i80 or us101): each catalogue has its own folder")
+            raise UserError("--out needs one --catalogue (i80, us101 or openacc): each catalogue has its own folder")
         builders: dict[str, Callable[..., Catalogue]] = {"i80": build_default_catalogue,
-                                                         "us101": build_us101_catalogue}
+                                                         "us101": build_us101_catalogue,
+                                                         "openacc": build_openacc_catalogue}
         for name in names:
             out = Path(args.out) if args.out is not None else CATALOGUES[name]
             cat = builders[name](Path(args.shared), out, seed=args.seed)

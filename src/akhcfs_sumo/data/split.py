@@ -8,7 +8,7 @@ a train event.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -45,17 +45,20 @@ def make_split(event_ids: Iterable[str], seed: int = 0) -> dict[str, str]:
     return {i: ("test" if i in test else "train") for i in ids}
 
 
-def make_group_split(groups: Mapping[str, str], seed: int = 0) -> dict[str, str]:
+def make_group_split(groups: Mapping[str, str], seed: int = 0, test_first: Sequence[str] = ()) -> dict[str, str]:
     """Split whole groups of events (e.g. all pieces of one recorded vehicle's trajectory) into train / test.
 
     Args:
         groups: ``{event_id: group}``; events of one group always land in the same split, so no test event is
             another piece of a train event's recording.
         seed: numpy PCG64 seed of the shuffle of the (sorted) group names.
+        test_first: groups that go to the test split before the seeded draw (e.g. the one human-driven run of
+            the OpenACC data); a DataError if one is unknown or they alone exceed the test share.
 
     Groups are taken in a seeded random order and go to the test split while the number of test events stays at
     most ``round(n * 456 / 1520)`` (:func:`n_test_events`); a group that would overshoot is skipped and the next
-    one tried, so the test share is as close to the paper's 30 % as whole groups allow (never above it).
+    one tried, so the test share is as close to the paper's 30 % as whole groups allow (never above it). The
+    groups of ``test_first`` are not drawn, so without them the draw is the same as before.
 
     Returns:
         ``{event_id: "train" | "test"}`` in sorted id order.
@@ -64,9 +67,16 @@ def make_group_split(groups: Mapping[str, str], seed: int = 0) -> dict[str, str]
     members: dict[str, list[str]] = {}
     for i in ids:
         members.setdefault(str(groups[i]), []).append(i)
-    names = sorted(members)
     target = n_test_events(len(ids))
     test: set[str] = set()
+    for g in test_first:
+        if g not in members:
+            raise DataError(f"cannot split: group {g!r} to put in test has no events")
+        test.update(members[g])
+    if len(test) > target:
+        raise DataError(f"cannot split: the groups {', '.join(test_first)} alone have {len(test)} events, more than "
+                        f"the test share of {target}")
+    names = sorted(set(members) - set(test_first))
     for k in np.random.default_rng(seed).permutation(len(names)):
         group = members[names[int(k)]]
         if len(test) + len(group) <= target:
