@@ -16,6 +16,7 @@ compare        ``akhcfs_sumo.cli.experiment:compare``      the result tables (pa
 evaluate       ``akhcfs_sumo.cli.evaluate:run``            the sweep (controllers, SUMO, pandas)
 report         ``akhcfs_sumo.cli.report:run``              the report (matplotlib)
 sites          ``akhcfs_sumo.cli.report:sites``            two evaluations side by side (pandas)
+realism        ``akhcfs_sumo.cli.realism:run``             the models in the place of real followers (OpenACC)
 gui            ``akhcfs_sumo.cli.gui:run``                 sumo-gui through libsumo
 plot           ``akhcfs_sumo.cli.plot:run``                one headless run and its picture (matplotlib)
 data           ``akhcfs_sumo.cli.data:run``                the event catalogue (``data build`` / ``info`` /
@@ -62,6 +63,7 @@ COMMANDS: dict[str, str] = {
     "evaluate": "akhcfs_sumo.cli.evaluate:run",
     "report": "akhcfs_sumo.cli.report:run",
     "sites": "akhcfs_sumo.cli.report:sites",
+    "realism": "akhcfs_sumo.cli.realism:run",
     "gui": "akhcfs_sumo.cli.gui:run",
     "plot": "akhcfs_sumo.cli.plot:run",
     "data": "akhcfs_sumo.cli.data:run",
@@ -277,6 +279,26 @@ def add_study_parser(sub: Any) -> argparse.ArgumentParser:
     return st
 
 
+def add_realism_parser(sub: Any) -> argparse.ArgumentParser:
+    """Add the ``realism`` subcommand (``akhcfs realism``): the models in the place of the real followers."""
+    r: argparse.ArgumentParser = sub.add_parser(
+        "realism", help="how real is the simulation: SUMO's IDM and the controllers in the place of real followers",
+        description="Replays every event of a catalogue with recorded followers (default the OpenACC one): each "
+                    "real follower replaced by SUMO's IDM (Table 1) and by each controller, behind its real "
+                    "predecessor and from its real state, and whole platoons of each model behind the real leader; "
+                    "writes realism.md, realism.png, pairs.csv and platoons.csv (docs/openacc.md).")
+    r.add_argument("--data", default="openacc", metavar="PATH",
+                   help="a catalogue with reference.npz and followers.csv (default openacc: data/openacc)")
+    r.add_argument("--controllers", default="cacc",
+                   help="comma list of AV controllers replayed besides the IDM (default cacc; with cacc also CACC "
+                        "at the real follower's time gap)")
+    r.add_argument("--events", type=int, default=None, metavar="N", help="only the first N events (a quick look)")
+    r.add_argument("--out", default=None, metavar="DIR",
+                   help="folder to write (default experiments/results/realism)")
+    r.set_defaults(func=Command("realism"))
+    return r
+
+
 SITE_SWEEPS = ("evaluation", "evaluation_us101", "evaluation_openacc")
 """the evaluations of the three shipped sites (I-80, US-101, OpenACC), the default of ``akhcfs sites --names``"""
 
@@ -464,6 +486,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_evaluate_parser(sub)
     add_report_parser(sub)
     add_sites_parser(sub)
+    add_realism_parser(sub)
     add_study_parser(sub)
 
     bn = sub.add_parser("bench", help="run the benchmarks (writes benchmarks/results.json and RESULTS.md)")
