@@ -33,6 +33,9 @@ def run(args: argparse.Namespace) -> int:
         if i == n or i % 20 == 0:
             print(f"realism: {i} / {n} events", file=sys.stderr, flush=True)
 
-    page = write_realism(cat, ref, out, data_label(args.data), controllers, progress)
+    command = " ".join(["akhcfs realism", *(["--data", str(args.data)] if args.data != "openacc" else []),
+                        *(["--controllers", ",".join(controllers)] if controllers != ["cacc"] else []),
+                        *(["--events", str(args.events)] if args.events is not None else [])])
+    page = write_realism(cat, ref, out, data_label(args.data), controllers, progress, command)
     print(f"realism: {page} ({len(cat)} events; figure {page.parent / 'realism.png'})")
     return 0
