@@ -57,15 +57,55 @@ def test_shipped_us101_catalogue() -> None:
     assert man["inputs"][0]["path"].endswith(RAW.name)
 
 
+REBUILD_TOLERANCE = 1e-9
+"""largest difference [m, m/s, m/s^2] a rebuild of the US-101 catalogue may show against the shipped one: the EMD
+reconstruction's last bits depend on the machine and its numerical libraries (a rebuild here, numpy 2.4 on an AMD
+EPYC, differs from the shipped files by up to 6e-12 in 4 of 56 events, with the same split), so the rebuild is
+held to the same events, split and fields, and to the values within this bound"""
+
+
+def _numbers_close(a: object, b: object, path: str = "") -> None:
+    """Two JSON values equal, numbers within :data:`REBUILD_TOLERANCE` (relative above 1)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        assert a.keys() == b.keys(), path
+        for k in a:
+            _numbers_close(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list) and isinstance(b, list):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _numbers_close(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) or isinstance(b, float):
+        assert abs(float(a) - float(b)) <= REBUILD_TOLERANCE * max(1.0, abs(float(b))), (path, a, b)  # type: ignore[arg-type]
+    else:
+        assert a == b, (path, a, b)
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not RAW.is_file(), reason="the raw US-101 slice (dev source in ../shared) is not present")
-def test_make_data_rebuilds_the_shipped_us101_catalogue_byte_for_byte(tmp_path: Path) -> None:
+def test_make_data_rebuilds_the_shipped_us101_catalogue(tmp_path: Path) -> None:
+    """The same events, split and fields, every value within :data:`REBUILD_TOLERANCE` (bytes where it can)."""
     from akhcfs_sumo.data.us101 import build_us101_catalogue
 
     build_us101_catalogue(DEFAULT_SHARED, tmp_path / "us101")
-    for name in ("events.csv", "leader.npz", "split.csv", "MANIFEST.json"):
-        assert (tmp_path / "us101" / name).read_bytes() == (US101_CATALOGUE / name).read_bytes(), name
-    json.loads((tmp_path / "us101" / "MANIFEST.json").read_text())
+    new, shipped = tmp_path / "us101", US101_CATALOGUE
+    assert (new / "split.csv").read_bytes() == (shipped / "split.csv").read_bytes()
+    a, b = pd.read_csv(new / "events.csv"), pd.read_csv(shipped / "events.csv")
+    assert list(a.columns) == list(b.columns) and len(a) == len(b)
+    for col in a.columns:
+        if pd.api.types.is_float_dtype(b[col]):
+            assert np.allclose(a[col], b[col], rtol=REBUILD_TOLERANCE, atol=REBUILD_TOLERANCE, equal_nan=True), col
+        else:
+            assert a[col].tolist() == b[col].tolist(), col
+    with np.load(new / "leader.npz") as la, np.load(shipped / "leader.npz") as lb:
+        assert la.files == lb.files
+        for k in la.files:
+            assert la[k].shape == lb[k].shape and la[k].dtype == lb[k].dtype, k
+            assert np.allclose(la[k], lb[k], rtol=0.0, atol=REBUILD_TOLERANCE), k
+    ma, mb = (json.loads((d / "MANIFEST.json").read_text()) for d in (new, shipped))
+    same_bytes = all((new / n).read_bytes() == (shipped / n).read_bytes() for n in ("events.csv", "leader.npz"))
+    assert (ma["data_version"] == mb["data_version"]) == same_bytes  # the version is the digest of the values
+    ma.pop("data_version"), mb.pop("data_version")
+    _numbers_close(ma, mb)
 
 
 def test_data_us101_by_name_and_reconstruct_option(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
