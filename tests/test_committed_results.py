@@ -9,7 +9,8 @@ import pytest
 from akhcfs_sumo import provenance
 from akhcfs_sumo.errors import UserError
 from akhcfs_sumo.paths import IN_CHECKOUT, REPO_ROOT
-from akhcfs_sumo.sweep.scope import Scope, claim_folder
+from akhcfs_sumo.sweep.folder import claim_folder
+from akhcfs_sumo.sweep.scope import Scope
 
 COMMITTED = REPO_ROOT / "experiments" / "results" / "evaluation"
 

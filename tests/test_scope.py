@@ -199,8 +199,8 @@ def test_evaluate_scope_dry_run_refusal_force_and_reused(tmp_path: Path, capsys)
     code, stdout, _ = run(capsys, [*base, "--events", "2"])
     assert code == 0 and f"evaluate: 2 of 2 runs finished (2 reused from {out}, 0 run now)" in stdout
     before = files(out)
-    line = error_line(capsys, [*base, "--events", "1"])
-    assert "differs in events: 1 of the 143 events of split test (--events 1) instead of 2 (--events 2)" in line
+    line = error_line(capsys, [*base, "--events", "3"])
+    assert "differs in events: 3 of the 143 events of split test (--events 3) instead of 2 (--events 2)" in line
     line = error_line(capsys, [*EXP, "--events", "2", "--scenario", "HAAA", "--out", str(out)])
     assert "command: akhcfs experiment instead of akhcfs evaluate" in line and "step limit: none instead of 20" in line
     assert files(out) == before
@@ -233,7 +233,7 @@ def test_compare_warns_once_per_differing_scope_element(tmp_path: Path, capsys):
         f"in {c}"]
 
 
-def test_controller_options_are_in_the_key_and_runs_without_them_keep_their_keys(catalogue):
+def test_controller_options_are_in_the_key_and_the_old_key_form_is_kept_for_adoption(catalogue):
     from akhcfs_sumo.config import config_hash
     from akhcfs_sumo.controllers.td3 import DEFAULT_POLICY
     from akhcfs_sumo.sweep import plan_sweep, task_key
@@ -242,7 +242,8 @@ def test_controller_options_are_in_the_key_and_runs_without_them_keep_their_keys
     plain = plan_sweep(["td3"], ["HAAA"], ev, [0])
     t = plain.tasks[0]
     legacy = config_hash({"config": t.cfg.to_dict(), "controller": plain.describe["td3"]})
-    assert t.config_hash == legacy and t.key == task_key("td3", "HAAA", ev[0], 0, legacy)  # as before
+    assert t.legacy_key == task_key("td3", "HAAA", ev[0], 0, legacy)  # the key of the versions before content keys
+    assert t.config_hash != legacy and t.key == task_key("td3", "HAAA", ev[0], 0, t.config_hash)
     # the same policy file by option: the same description, yet the option is part of the key
     opt = plan_sweep(["td3"], ["HAAA"], ev, [0], controller_options={"td3": {"policy_path": str(DEFAULT_POLICY)}})
     assert opt.describe == plain.describe and opt.tasks[0].key != t.key

@@ -7,7 +7,9 @@ experiment resumes where it stopped) and the same column lists. Unlike the sweep
 experiment with its error. At the end it writes its own view of the records: the results table ``results.csv``
 (one row per follower, with the run's wall time), ``run.json`` (config, seed, code and data versions) and
 ``summary.md``. The folder's scope (``scope.json``, :mod:`akhcfs_sumo.sweep.scope`) is checked before anything runs:
-a rerun of the same scope resumes, another scope is refused unless ``force``.
+a rerun of the same scope resumes, a scope inside the folder's reuses its runs and writes its own tables to the
+folder's view (:mod:`akhcfs_sumo.sweep.folder`), another scope is refused unless ``force``; and a second process
+writing the same folder is refused (:mod:`akhcfs_sumo.sweep.lock`).
 """
 
 from __future__ import annotations
@@ -26,19 +28,20 @@ from akhcfs_sumo.errors import UserError
 from akhcfs_sumo.io import atomic_write_json, atomic_write_text
 from akhcfs_sumo.provenance import code_version, now_iso, versions
 from akhcfs_sumo.sim.batch import DEFAULT_SLOTS
+from akhcfs_sumo.sweep.folder import FolderCheck, check_folder, claim_folder, count_done, write_view_scope
+from akhcfs_sumo.sweep.keys import KEY_VERSION, recorded_inputs
+from akhcfs_sumo.sweep.lock import folder_lock
 from akhcfs_sumo.sweep.pool import Executor, Progress
 from akhcfs_sumo.sweep.results import RecordStore, experiment_table
-from akhcfs_sumo.sweep.runner import run_tasks
+from akhcfs_sumo.sweep.runner import check_writable, run_tasks
 from akhcfs_sumo.sweep.scope import (
-    FolderCheck,
     Scope,
     assignments,
-    check_folder,
-    claim_folder,
-    count_done,
     plan_scope,
     read_scope,
+    scenario_label,
     scenario_text,
+    scoped_name,
     short_hash,
 )
 from akhcfs_sumo.sweep.summary import experiment_summary_markdown
@@ -95,41 +98,63 @@ def preview_experiment(spec: ExperimentSpec, cfg: Config,
     """Plan an experiment and look at its folder without running or writing anything (``--dry-run``)."""
     plan = plan_experiment(spec, cfg, controller_options)
     scope = experiment_scope(spec, plan)
-    return ExperimentPreview(plan, scope, check_folder(spec.out_dir, scope), count_done(spec.out_dir, plan.tasks))
+    return ExperimentPreview(plan, scope, check_folder(spec.out_dir, scope, experiment_name(spec, scope)),
+                             count_done(spec.out_dir, plan.tasks))
 
 
 def run_experiment(spec: ExperimentSpec, cfg: Config, controller_options: dict[str, Any] | None = None,
                    progress: bool = True, batch_slots: int = DEFAULT_SLOTS, force: bool = False,
-                   new_folder: str = "--name NAME", plan: Plan | None = None) -> pd.DataFrame:
+                   new_folder: str = "--name NAME", plan: Plan | None = None,
+                   view_name: str | None = None) -> pd.DataFrame:
     """Run every (scenario, event) of ``spec``; resume from finished runs; write the results. Returns the table.
 
     ``batch_slots`` runs are stepped together in one SUMO simulation (1: each alone; the results are the same).
-    The folder's scope is checked first (:func:`~akhcfs_sumo.sweep.scope.claim_folder`): a folder holding runs of
-    another scope raises :class:`~akhcfs_sumo.sweep.scope.ScopeError` (its message names ``new_folder`` as the
-    way to a new folder), unless ``force``, which removes them first. ``plan``: the experiment's plan if made
-    already (:func:`plan_experiment` of the same arguments).
+    The folder's scope is checked first (:func:`~akhcfs_sumo.sweep.folder.claim_folder`), holding the folder's
+    writer lock (:func:`~akhcfs_sumo.sweep.lock.folder_lock`; another process writing it raises
+    :class:`~akhcfs_sumo.sweep.lock.FolderBusyError`): a folder holding runs of another scope raises
+    :class:`~akhcfs_sumo.sweep.scope.ScopeError` (its message names ``new_folder`` as the way to a new folder),
+    unless ``force``, which removes them first; a scope inside the folder's reuses its runs and writes
+    ``results.csv``, ``run.json``, ``summary.md`` and ``scope.json`` to the folder's view
+    ``views/<view_name>/`` (default: the experiment's default name), in ``df.attrs["tables_dir"]``. ``plan``:
+    the experiment's plan if made already (:func:`plan_experiment` of the same arguments).
     """
     name = spec.controller.strip().lower()
     plan = plan or plan_experiment(spec, cfg, controller_options)
     scope = experiment_scope(spec, plan)
-    claim_folder(spec.out_dir, scope, force=force, new_folder=new_folder)
-    store = RecordStore(spec.out_dir)
-    store.prepare(("runs",))
-    executor = Executor("inline", settings=WorkerSettings(batch_slots=batch_slots))
-    n_resumed = run_tasks(plan.tasks, store, executor, Progress(), desc=f"{spec.controller} {','.join(spec.scenarios)}",
-                          progress=progress)
-    df = experiment_table(store, plan.tasks)
-    atomic_write_text(spec.out_dir / "results.csv", df.to_csv(index=False, float_format="%.6g"))
-    record = {
-        "command": "experiment", "controller": plan.describe[name], "scenarios": list(spec.scenarios),
-        "n_events": len(spec.events), "split": spec.split, "seed": spec.seed, "data": spec.data_path,
-        "data_version": spec.data_version, "code_version": code_version(), "config_hash": plan.config_hash[name],
-        "config": cfg.to_dict(), "controller_options": plan.options[name], "scope": scope.describe(),
-        "versions": versions(), "finished": now_iso(), "n_runs": len(plan.tasks), "n_resumed": n_resumed,
-    }
-    atomic_write_json(spec.out_dir / "run.json", record)
-    atomic_write_text(spec.out_dir / "summary.md", experiment_summary_markdown(df, record))
+    out = spec.out_dir
+    check_writable(out)
+    with folder_lock(out, "experiment"):
+        check = claim_folder(out, scope, force=force, new_folder=new_folder,
+                             view_name=view_name or experiment_name(spec, scope))
+        tables = check.tables_dir
+        write_view_scope(check, scope)
+        store = RecordStore(out)
+        store.prepare(("runs",))
+        executor = Executor("inline", settings=WorkerSettings(batch_slots=batch_slots))
+        n_resumed = run_tasks(plan.tasks, store, executor, Progress(),
+                              desc=f"{spec.controller} {','.join(spec.scenarios)}", progress=progress)
+        df = experiment_table(store, plan.tasks)
+        tables.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(tables / "results.csv", df.to_csv(index=False, float_format="%.6g"))
+        record = {
+            "command": "experiment", "controller": plan.describe[name], "scenarios": list(spec.scenarios),
+            "n_events": len(spec.events), "split": spec.split, "seed": spec.seed, "data": spec.data_path,
+            "data_version": spec.data_version, "code_version": code_version(), "key_version": KEY_VERSION,
+            "config_hash": plan.config_hash[name], "setup_hash": (plan.setup_hash or {}).get(name),
+            "inputs": recorded_inputs((plan.inputs or {}).get(name, ())), "config": cfg.to_dict(),
+            "controller_options": plan.options[name], "scope": scope.describe(), "versions": versions(),
+            "finished": now_iso(), "n_runs": len(plan.tasks), "n_resumed": n_resumed,
+            "n_adopted": store.n_adopted, **({"view_of": str(out)} if tables != out else {}),
+        }
+        atomic_write_json(tables / "run.json", record)
+        atomic_write_text(tables / "summary.md", experiment_summary_markdown(df, record))
+    df.attrs["tables_dir"] = tables
     return df
+
+
+def experiment_name(spec: ExperimentSpec, scope: Scope) -> str:
+    """The default folder name of an experiment (:func:`~akhcfs_sumo.sweep.scope.scoped_name`)."""
+    return scoped_name(f"{spec.controller.strip().lower()}_{scenario_label(spec.scenarios)}", scope)
 
 
 def compare_controllers(result_dirs: Sequence[Path]) -> pd.DataFrame:

@@ -1,6 +1,7 @@
 """``akhcfs evaluate``: the paper-scale evaluation sweep (:func:`akhcfs_sumo.sweep.run_sweep`).
 
-The results folder holds one scope (:mod:`akhcfs_sumo.sweep.scope`).
+The results folder holds one scope (:mod:`akhcfs_sumo.sweep.scope`, :mod:`akhcfs_sumo.sweep.folder`) and has one
+writer at a time (:mod:`akhcfs_sumo.sweep.lock`).
 
 The parser of the command is :func:`akhcfs_sumo.cli.add_evaluate_parser`.
 """
@@ -27,15 +28,9 @@ from akhcfs_sumo.paths import RESULTS_DIR
 from akhcfs_sumo.scenarios import expand_scenarios, mixed_scenarios
 from akhcfs_sumo.stress import stress_events
 from akhcfs_sumo.sweep import SweepError, check_writable, plan_sweep, run_sweep, select_events
-from akhcfs_sumo.sweep.scope import (
-    check_folder,
-    claim_folder,
-    count_done,
-    dry_run_lines,
-    plan_scope,
-    scenario_label,
-    scoped_name,
-)
+from akhcfs_sumo.sweep.folder import check_folder, claim_folder, count_done, dry_run_lines, write_view_scope
+from akhcfs_sumo.sweep.lock import folder_lock
+from akhcfs_sumo.sweep.scope import plan_scope, scenario_label, scoped_name
 from akhcfs_sumo.sweep.tasks import import_plugins
 
 DEFAULT_CONTROLLERS = ["td3", "hcfs", "akhcfs", "cacc"]
@@ -70,7 +65,9 @@ def run(args: argparse.Namespace) -> int:
 
     The default folder name is ``evaluation`` plus the scope's suffixes (:func:`~akhcfs_sumo.sweep.scope.
     scoped_name`; controllers and scenarios other than the defaults come first); a folder holding runs of another
-    scope is refused unless ``--force``. ``--dry-run`` prints the plan and exits.
+    scope is refused unless ``--force``; a scope inside the folder's reuses its runs and writes its tables to the
+    folder's view (:mod:`akhcfs_sumo.sweep.folder`); another process writing the folder refuses this one
+    (:mod:`akhcfs_sumo.sweep.lock`). ``--dry-run`` prints the plan and exits.
     """
     name = args.name
     if name is not None and (not name or any(c in name for c in "/\\") or name.startswith(".")):
@@ -121,24 +118,35 @@ def run(args: argparse.Namespace) -> int:
             (len(plan.controllers), "controller"), (len(plan.scenarios), "scenario"), (len(events), "event"),
             (len(plan.seeds), "seed")))
         print("\n".join(dry_run_lines("evaluate", len(plan.tasks), what + ", then the collisions' companion windows",
-                                     count_done(out, plan.tasks, retry_failed), check_folder(out, scope), scope,
-                                     args.force, hint)))
+                                     count_done(out, plan.tasks, retry_failed),
+                                     check_folder(out, scope, default_name), scope, args.force, hint)))
         return 0
     check_writable(out)
-    claim_folder(out, scope, force=args.force, new_folder=hint)
-    df = run_sweep(controllers, scenarios, events, seeds, out, workers=args.workers, backend=args.backend,
-                   cfg_for=cfgs.__getitem__, progress=not args.no_progress, plugins=args.plugin,
-                   max_steps=args.max_steps, retry_failed=retry_failed,
-                   max_tasks_per_child=args.max_tasks_per_child or None, companions=not args.no_cases,
-                   data_info=data_info, batch_slots=args.batch, run_timeout_s=args.run_timeout or None,
-                   energy=not args.no_energy)
+    with folder_lock(out, "evaluate"):
+        check = claim_folder(out, scope, force=args.force, new_folder=hint, view_name=default_name)
+        tables = check.tables_dir
+        write_view_scope(check, scope)
+        df = run_sweep(controllers, scenarios, events, seeds, out, workers=args.workers, backend=args.backend,
+                       cfg_for=cfgs.__getitem__, progress=not args.no_progress, plugins=args.plugin,
+                       max_steps=args.max_steps, retry_failed=retry_failed,
+                       max_tasks_per_child=args.max_tasks_per_child or None, companions=not args.no_cases,
+                       data_info=data_info, batch_slots=args.batch, run_timeout_s=args.run_timeout or None,
+                       energy=not args.no_energy, tables_dir=tables)
     s = df.attrs["summary"]
     reused = f" ({s['n_resumed']} reused from {out}, {s['n_tasks'] - s['n_resumed']} run now)" if s["n_resumed"] else ""
+    report = (f"akhcfs report --name {name}" + ("" if not args.out else f" --results {out}") if tables == out
+              else f"akhcfs report --results {tables}")
     print(f"\nevaluate: {s['n_ok']} of {s['n_tasks']} runs finished{reused}, "
           f"{s['n_collision_runs']} with a collision, {s['n_failed']} failed; {s['wall_s']:.1f} s; results in "
-          f"{out}/results.csv; report: akhcfs report --name {name}" + ("" if not args.out else f" --results {out}"))
+          f"{tables}/results.csv; report: {report}")
+    if s.get("n_adopted"):
+        print(f"evaluate: {s['n_adopted']} of the reused runs had the key of an earlier version (before content "
+              "keys); verified to have read the same files, they now have their content keys")
+    if tables != out:
+        print(f"evaluate: a part of the scope of {out}: its own scope.json and tables (all its runs) are left as "
+              f"they are; this run's tables, summary and scope are in {tables}/")
     if s["n_failed"]:
-        print(f"evaluate: {s['n_failed']} runs failed (reasons in {out}/failed.csv); rerun the same command to "
+        print(f"evaluate: {s['n_failed']} runs failed (reasons in {tables}/failed.csv); rerun the same command to "
               "retry them", file=sys.stderr)
         return 1
     return 0

@@ -35,7 +35,8 @@ from akhcfs_sumo.paths import RESULTS_DIR
 from akhcfs_sumo.plot import plot_tasks
 from akhcfs_sumo.scenarios import expand_scenarios
 from akhcfs_sumo.sweep import select_events
-from akhcfs_sumo.sweep.scope import check_folder, count_done, dry_run_lines, scenario_label, scoped_name
+from akhcfs_sumo.sweep.folder import check_folder, count_done, dry_run_lines
+from akhcfs_sumo.sweep.scope import scenario_label, scoped_name
 from akhcfs_sumo.sweep.summary import format_table, summary_table
 from akhcfs_sumo.sweep.tasks import Task
 
@@ -81,19 +82,23 @@ def run(args: argparse.Namespace) -> int:
     if args.dry_run:
         what = f"{len(scenarios)} scenario{'s' * (len(scenarios) != 1)} x {len(events)} event{'s' * (len(events) != 1)}"
         print("\n".join(dry_run_lines("experiment", len(plan.tasks), what, count_done(out, plan.tasks),
-                                     check_folder(out, scope), scope, args.force, hint)))
+                                     check_folder(out, scope, default_name), scope, args.force, hint)))
         if args.plots is not None:
             print(f"plots: {len(_plot_tasks(plan.tasks, args.plots))} PNGs into {out / 'plots'} (each run "
                   "runs again alone to be drawn)")
         return 0
     df = run_experiment(spec, cfg, controller_options=options, progress=not args.no_progress,
-                        batch_slots=args.batch, force=args.force, new_folder=hint, plan=plan)
+                        batch_slots=args.batch, force=args.force, new_folder=hint, plan=plan, view_name=default_name)
+    tables = Path(df.attrs.get("tables_dir", out))
     tab = summary_table(df)
     n_runs = df.drop_duplicates(["scenario", "event_id"]).shape[0]
-    n_reused = int(json.loads((out / "run.json").read_text()).get("n_resumed", 0))
+    n_reused = int(json.loads((tables / "run.json").read_text()).get("n_resumed", 0))
     reused = f" ({n_reused} reused from {out}, {n_runs - n_reused} run now)" if n_reused else ""
     print(f"\n{controller}: {n_runs} runs{reused} in {', '.join(scenarios)}; "
-          f"collisions: {int(df['collision'].sum())}; results in {out}/results.csv\n")
+          f"collisions: {int(df['collision'].sum())}; results in {tables}/results.csv\n")
+    if tables != out:
+        print(f"(a part of the scope of {out}: its own scope.json and tables are left as they are; this run's "
+              f"results, summary and scope are in {tables}/)\n")
     print(format_table(tab))
     if args.plots is not None:
         _write_plots(plan.tasks, args.plots, out, df, progress=not args.no_progress)

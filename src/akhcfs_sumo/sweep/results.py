@@ -18,6 +18,7 @@ from typing import Any
 import pandas as pd
 
 from akhcfs_sumo.io import atomic_write_text, json_text
+from akhcfs_sumo.sweep.legacy import LegacyCheck
 from akhcfs_sumo.sweep.records import (
     DECISION_COLUMNS,
     EXPERIMENT_COLUMNS,
@@ -59,12 +60,19 @@ def read_record(path: Path, key: str | None = None) -> dict[str, Any] | None:
 
 
 class RecordStore:
-    """The record folders of one output folder: ``runs/`` (runs), ``cases/`` (windows), ``failed/``, ``traces/``."""
+    """The record folders of one output folder: ``runs/`` (runs), ``cases/`` (windows), ``failed/``, ``traces/``.
 
-    def __init__(self, out_dir: str | Path) -> None:
+    A task whose record is there under its :attr:`~akhcfs_sumo.sweep.tasks.Task.legacy_key` (the key of the
+    versions before content keys) counts as done when :class:`~akhcfs_sumo.sweep.legacy.LegacyCheck` verifies it
+    ran the files read now; :meth:`adopt` moves such a record to the task's key.
+    """
+
+    def __init__(self, out_dir: str | Path, legacy: LegacyCheck | None = None) -> None:
         """Records under ``out_dir`` (nothing is created before :meth:`prepare`)."""
         self.out = Path(out_dir)
         self.runs_dir, self.cases_dir, self.failed_dir = self.out / "runs", self.out / "cases", self.out / "failed"
+        self.legacy = legacy or LegacyCheck()
+        self.n_adopted = 0  # records of the old key form moved to their tasks' keys (run_tasks counts them)
 
     def prepare(self, folders: Sequence[str] = ("runs", "failed", "cases")) -> None:
         """Create the record folders and remove temp files a killed writer left there."""
@@ -82,11 +90,42 @@ class RecordStore:
         """The task's valid record, or None."""
         return read_record(self.path(task), task.key)
 
+    def legacy_record(self, task: Task) -> dict[str, Any] | None:
+        """The task's valid record under its legacy key, if it verifiably ran the files read now; else None."""
+        if not task.legacy_key or task.legacy_key == task.key:
+            return None
+        rec = read_record(self.path(task).with_name(f"{task.legacy_key}.json"), task.legacy_key)
+        if rec is None or not self.legacy.verified(rec, task.inputs):
+            return None
+        return rec
+
     def is_done(self, task: Task, retry_failed: bool = True) -> bool:
-        """Whether the task has a valid record (or, without ``retry_failed``, a failure record)."""
-        if self.read(task) is not None:
+        """Whether the task has a valid record, an adoptable legacy one, or (without ``retry_failed``) a failure."""
+        if self.read(task) is not None or self.legacy_record(task) is not None:
             return True
         return not retry_failed and (self.failed_dir / f"{task.key}.json").is_file()
+
+    def adopt(self, task: Task) -> bool:
+        """Move the task's verified legacy record (and its decision trace) to the task's key; whether there was one.
+
+        The record keeps everything it holds; its ``key`` and ``config_hash`` become the task's, ``adopted_from``
+        names the old key, and a companion window's ``of`` names the new key of its run.
+        """
+        if self.read(task) is not None:
+            return False
+        rec = self.legacy_record(task)
+        if rec is None or task.legacy_key is None:
+            return False
+        old = task.legacy_key
+        rec = {**rec, "key": task.key, "config_hash": task.config_hash, "adopted_from": old}
+        if task.mode == "window" and task.window is not None and isinstance(rec.get("window"), dict):
+            rec["window"] = {**rec["window"], "of": task.window.get("of", "")}
+        write_record(self.path(task), rec)
+        trace = self.out / "traces" / f"{old}.decisions.csv"
+        if trace.is_file():
+            trace.replace(trace.with_name(f"{task.key}.decisions.csv"))
+        self.path(task).with_name(f"{old}.json").unlink(missing_ok=True)
+        return True
 
     def save(self, rec: dict[str, Any]) -> None:
         """Write a finished task's record: an ok one (and its decision trace) where it belongs, else to failed/."""

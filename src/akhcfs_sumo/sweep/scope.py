@@ -1,17 +1,17 @@
 """The scope of a results folder: which runs it holds, so that runs of different scopes never mix.
 
-Every run's record key already names everything that decides the run's numbers (controller, scenario, event id
-and content, seed, configuration and controller description, controller options, step limit; see
-:func:`~akhcfs_sumo.sweep.tasks.task_key`), so a record is never reused for another run. What could mix is the
-*folder*: ``results.csv``, ``summary.md``, ``run.json`` / ``sweep.json`` describe one scope, and a rerun of another
-scope (``--events 3``, ``--data mine.csv``, ``--set ...``) into the same folder would replace them. So each run
-writes its scope to ``<out>/scope.json`` before it runs anything, and the next run into the folder compares:
+A scope is what a user asked for: controllers, scenarios, data (its content hash), split, event ids, seeds, each
+controller's configuration and options, the step limit, energy. Every run's record key names everything that
+decides the run's numbers (:mod:`akhcfs_sumo.sweep.keys`: the configuration and options by value, the event and
+every file the controller reads by content), so a record is never reused for another run; what could mix is the
+*folder*: ``results.csv``, ``summary.md``, ``run.json`` / ``sweep.json`` describe one scope. Each run writes its
+scope to ``<out>/scope.json`` and the next run into the folder compares (:func:`differences`,
+:func:`covers`; what a run then does with the folder: :mod:`akhcfs_sumo.sweep.folder`).
 
-* the same scope (the same command rerun, or an interrupted one) resumes: its finished runs are reused;
-* another scope is refused with one line naming each difference and the ways out (``--force`` replaces the
-  folder's runs, ``--name`` / ``--out`` picks a new folder), unless the folder holds no run yet;
-* a folder written before ``scope.json`` existed is recognised from its ``run.json`` (experiment) or
-  ``sweep.json`` (evaluate): the fields they record are compared, and a match adopts the folder.
+A scope compares what the user chose, not the content of the files: a policy retrained to the same path is the
+same scope (its controllers' runs run again, under new keys); another policy path, configuration, option is
+another. A ``scope.json`` of schema 1 (before content keys) holds the hashes of the old key form; it is compared
+with the plan's old-form hashes (:func:`~akhcfs_sumo.sweep.keys.legacy_hash`).
 
 The default folder names say the scope (:func:`scoped_name`): ``cacc_HAAA`` is every test event of the shipped
 catalogue with the default configuration and seed 0; any other scope adds suffixes, in this order:
@@ -41,39 +41,30 @@ from __future__ import annotations
 
 import hashlib
 import json
-import shutil
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.errors import UserError
-from akhcfs_sumo.io import atomic_write_json
-from akhcfs_sumo.provenance import check_clean_for_committed
+from akhcfs_sumo.paths import repo_relative
 from akhcfs_sumo.scenarios import mixed_scenarios
 from akhcfs_sumo.stress import is_stress
-from akhcfs_sumo.sweep.results import RecordStore
-from akhcfs_sumo.sweep.tasks import Plan, Task, default_cfg_for, event_digest
+from akhcfs_sumo.sweep.keys import recorded_inputs
+from akhcfs_sumo.sweep.tasks import Plan, default_cfg_for, event_digest
 
 SCOPE_FILE = "scope.json"
 """The file of a results folder that records its scope."""
 
-SCHEMA = 1
-"""Version of the content of :data:`SCOPE_FILE`."""
+SCHEMA = 2
+"""Version of the content of :data:`SCOPE_FILE` (2: content keys; a folder's schema 1 is read too)."""
 
 DEFAULT_DATA = "data/catalogue"
 """How the shipped catalogue is named in a scope (as in every result's provenance)."""
 
 DEFAULT_SPLIT = "test"
 """The split a default name stands for."""
-
-RECORD_DIRS = ("runs", "cases", "failed", "traces", ".inflight")
-"""What ``--force`` removes from a folder: the record folders ..."""
-
-OUTPUT_FILES = ("results.csv", "runs.csv", "failed.csv", "timings.csv", "cases.csv", "run.json", "sweep.json",
-                "summary.md", SCOPE_FILE)
-"""... and the tables and manifests written from them (a report or other files in the folder are left alone)."""
 
 
 class ScopeError(UserError):
@@ -168,7 +159,8 @@ class Scope:
     seeds: list[int]
     """run seeds"""
     config_hash: dict[str, str]
-    """per controller, the hash of its configuration and description (as in every record key)"""
+    """per controller, the hash in every record key (:func:`~akhcfs_sumo.sweep.keys.content_hash`; schema 1: the
+    old key form's)"""
     n_events: int
     """events (recorded and stress)"""
     n_stress: int = 0
@@ -191,13 +183,22 @@ class Scope:
     """every run stops after this many steps (None: whole events)"""
     energy: bool = True
     """runs read SUMO's fuel and CO2 (``--no-energy``: False)"""
+    setup_hash: dict[str, str] | None = None
+    """per controller, the hash of what the user chose (:func:`~akhcfs_sumo.sweep.keys.setup_hash`: configuration
+    without the policy path, options); None in a folder of schema 1"""
+    inputs: dict[str, dict[str, str]] | None = None
+    """per controller, the files it reads (inside the repository relative to its root) and their digests"""
     legacy: str | None = field(default=None, compare=False)
     """for a folder written before ``scope.json``: the file the scope was read from"""
+    legacy_hash: dict[str, str] | None = field(default=None, compare=False)
+    """of a plan's scope (not written): per controller, the hash of the old key form, compared with a folder's
+    ``config_hash`` of schema 1"""
 
     def to_dict(self) -> dict[str, Any]:
         """The content of :data:`SCOPE_FILE`."""
         d = {"schema": SCHEMA, **asdict(self)}
         d.pop("legacy")
+        d.pop("legacy_hash")
         if d["energy"]:  # recorded only when off: a folder's scope.json is that of the versions before the option
             d.pop("energy")
         return dict(_plain(d))
@@ -205,7 +206,7 @@ class Scope:
     @classmethod
     def from_dict(cls, d: dict[str, Any], legacy: str | None = None) -> Scope:
         """A scope from :meth:`to_dict`'s output (unknown keys are ignored, missing optional ones default)."""
-        names = {f.name for f in fields(cls)} - {"legacy"}
+        names = {f.name for f in fields(cls)} - {"legacy", "legacy_hash"}
         return cls(**{k: v for k, v in d.items() if k in names}, legacy=legacy)
 
     @property
@@ -310,6 +311,10 @@ def plan_scope(plan: Plan, command: str, *, data: str, data_version: str | None,
     """
     defaults = defaults or {}
     changes = {c: config_changes(plan.cfgs[c], defaults.get(c) or default_cfg_for(c)) for c in plan.controllers}
+    for ch in changes.values():  # a policy inside the repository by its path from the root: no machine's path
+        if isinstance(ch.get("policy.path"), str):
+            ch["policy.path"] = repo_relative(ch["policy.path"])
+    inputs = {c: recorded_inputs((plan.inputs or {}).get(c, ())) for c in plan.controllers}
     n_stress = sum(1 for e in plan.events if is_stress(e.event_id))
     return Scope(command=command, controllers=list(plan.controllers), scenarios=list(plan.scenarios), data=data,
                  data_version=data_version, split=split, seeds=list(plan.seeds),
@@ -318,7 +323,8 @@ def plan_scope(plan: Plan, command: str, *, data: str, data_version: str | None,
                  event_ids=[e.event_id for e in plan.events],
                  events_digest=short_hash([event_digest(e) for e in plan.events], 16),
                  config_changes=_plain(changes), controller_options=_plain(plan.options), max_steps=plan.max_steps,
-                 energy=plan.energy)
+                 energy=plan.energy, setup_hash=dict(plan.setup_hash) if plan.setup_hash is not None else None,
+                 inputs=inputs, legacy_hash=dict(plan.legacy_hash) if plan.legacy_hash is not None else None)
 
 
 def scoped_name(base: str, scope: Scope) -> str:
@@ -362,7 +368,7 @@ def read_scope(out_dir: str | Path) -> Scope | None:
     out = Path(out_dir)
     try:
         d = json.loads((out / SCOPE_FILE).read_text())
-        if isinstance(d, dict) and d.get("schema") == SCHEMA:
+        if isinstance(d, dict) and d.get("schema") in (1, SCHEMA):
             return Scope.from_dict(d)
     except (OSError, ValueError, TypeError):
         pass
@@ -383,10 +389,11 @@ def _legacy_scope(m: dict[str, Any], name: str) -> Scope | None:
     try:
         if m.get("command") == "experiment":
             ctl = str((m.get("controller") or {}).get("name", ""))
+            setup = {ctl: str(m["setup_hash"])} if m.get("setup_hash") else None
             return Scope(command="experiment", controllers=[ctl], scenarios=list(m["scenarios"]),
                          data=str(m.get("data", "")), data_version=m.get("data_version"), split=m.get("split"),
                          seeds=[int(m.get("seed", 0))], config_hash={ctl: str(m.get("config_hash"))},
-                         n_events=int(m["n_events"]), legacy=name)
+                         n_events=int(m["n_events"]), setup_hash=setup, legacy=name)
         if m.get("command") == "evaluate":
             data = m.get("data") or {}
             ids = [str(i) for i in m["event_ids"]]
@@ -396,10 +403,66 @@ def _legacy_scope(m: dict[str, Any], name: str) -> Scope | None:
                          config_hash=dict(m["config_hash"]), n_events=len(ids),
                          n_stress=sum(1 for i in ids if is_stress(i)), event_ids=ids,
                          controller_options=_plain(m.get("controller_options") or {}), max_steps=m.get("max_steps"),
-                         energy=bool(m.get("energy", True)), legacy=name)
+                         energy=bool(m.get("energy", True)),
+                         setup_hash=dict(m["setup_hash"]) if m.get("setup_hash") else None, legacy=name)
     except (KeyError, TypeError, ValueError, AttributeError):
         return None
     return None
+
+
+def _chosen(old: Scope, new: Scope) -> tuple[dict[str, str], dict[str, str], str]:
+    """The per-controller hashes of what the user chose in both scopes, and what they are called.
+
+    The setup hashes where both record one; against a folder of the old key form (schema 1, or a manifest), its
+    ``config_hash`` and the plan's old-form hash (a policy's training record is in both); else the key hashes.
+    """
+    if old.setup_hash is not None and new.setup_hash is not None:
+        return old.setup_hash, new.setup_hash, "config"
+    if old.setup_hash is None and new.legacy_hash is not None:
+        return old.config_hash, new.legacy_hash, "config or controller description"
+    return old.config_hash, new.config_hash, "config or controller description"
+
+
+def changed_inputs(old: Scope, new: Scope) -> list[str]:
+    """The controllers of both scopes, chosen alike, whose key hash differs: the files they read changed since.
+
+    (A policy retrained to the same path, an edited plugin module.) Only where both scopes record setup hashes.
+    """
+    if old.setup_hash is None or new.setup_hash is None:
+        return []
+    return [c for c in new.controllers if c in old.config_hash and c in new.config_hash
+            and old.setup_hash.get(c) == new.setup_hash.get(c) and old.config_hash[c] != new.config_hash[c]]
+
+
+def covers(old: Scope, new: Scope) -> bool:
+    """Whether ``new`` asks for a part of ``old``.
+
+    Its controllers, scenarios, seeds and event ids among old's, and everything else (command, data,
+    configuration and options of its controllers, step limit, energy) the same. Needs both scopes to record their
+    event ids (a folder from before ``scope.json`` that does not is covered by its own scope only).
+    """
+    if old.event_ids is None or new.event_ids is None:
+        return False
+    if not (set(new.controllers) <= set(old.controllers) and set(new.scenarios) <= set(old.scenarios)
+            and set(new.seeds) <= set(old.seeds) and set(new.event_ids) <= set(old.event_ids)):
+        return False
+
+    def mine(d: dict[str, Any] | None) -> Any:
+        return None if d is None else {c: v for c, v in d.items() if c in new.controllers}
+
+    part = replace(old, controllers=list(new.controllers), scenarios=list(new.scenarios), seeds=list(new.seeds),
+                   event_ids=list(new.event_ids), n_events=new.n_events, n_stress=new.n_stress, split=new.split,
+                   has_split=new.has_split, split_events=new.split_events, selection=new.selection,
+                   events_digest=new.events_digest, config_hash=mine(old.config_hash), setup_hash=mine(old.setup_hash),
+                   config_changes=mine(old.config_changes), controller_options=mine(old.controller_options),
+                   inputs=mine(old.inputs))
+    return not differences(part, new)
+
+
+def same_runs(old: Scope, new: Scope) -> bool:
+    """Whether two scopes of which one covers the other ask for the same runs (only their order differs)."""
+    return (set(old.controllers) == set(new.controllers) and set(old.scenarios) == set(new.scenarios)
+            and set(old.seeds) == set(new.seeds) and set(old.event_ids or ()) == set(new.event_ids or ()))
 
 
 def differences(old: Scope, new: Scope) -> list[str]:
@@ -429,16 +492,16 @@ def differences(old: Scope, new: Scope) -> list[str]:
     else:
         diff("events", old.n_events, new.n_events, old.events_count_text(), new.events_text())
     diff("seeds", old.seeds, new.seeds, ",".join(map(str, old.seeds)), ",".join(map(str, new.seeds)))
-    common = [c for c in new.controllers if c in old.config_hash and c in new.config_hash]
-    if [old.config_hash[c] for c in common] != [new.config_hash[c] for c in common]:
+    a, b, what = _chosen(old, new)
+    common = [c for c in new.controllers if c in a and c in b]
+    if [a[c] for c in common] != [b[c] for c in common]:
         if old.config_changes is not None and new.config_changes is not None \
                 and old.merged_changes() != new.merged_changes():
             out.append(f"config: {assignments(new.merged_changes()) or 'the defaults'} instead of "
                        f"{assignments(old.merged_changes()) or 'the defaults'}")
-        else:  # the same keys changed (or unknown), yet another hash: the controller's description differs
-            out.append("config or controller description: hash " + ",".join(new.config_hash[c] for c in common)
-                       + " instead of " + ",".join(old.config_hash[c] for c in common)
-                       + " (another policy file or code version?)")
+        else:  # the same keys changed (or unknown), yet another hash
+            out.append(f"{what}: hash " + ",".join(b[c] for c in common) + " instead of "
+                       + ",".join(a[c] for c in common) + " (other defaults of another code version?)")
     if old.controller_options is not None and new.controller_options is not None:
         norm = {c: o for c, o in old.controller_options.items() if o}, \
             {c: o for c, o in new.controller_options.items() if o}
@@ -449,118 +512,3 @@ def differences(old: Scope, new: Scope) -> list[str]:
     diff("energy", old.energy, new.energy, "on" if old.energy else "off (--no-energy)",
          "on" if new.energy else "off (--no-energy)")
     return out
-
-
-def count_records(out_dir: str | Path) -> int:
-    """How many run records a folder holds (``runs/*.json``)."""
-    runs = Path(out_dir) / "runs"
-    return sum(1 for _ in runs.glob("*.json")) if runs.is_dir() else 0
-
-
-def count_done(out_dir: str | Path, tasks: Sequence[Task], retry_failed: bool = True) -> int:
-    """How many of ``tasks`` have a record in the folder already (what a run would reuse)."""
-    store = RecordStore(out_dir)
-    return sum(1 for t in tasks if store.is_done(t, retry_failed))
-
-
-@dataclass(frozen=True)
-class FolderCheck:
-    """What a run of a scope would do with a results folder (:func:`check_folder`)."""
-
-    out: Path
-    """the folder"""
-    state: str
-    """``new`` (no run and no scope there), ``same`` (the same scope: resume), ``unknown`` (runs but no recorded
-    scope: resume), ``other`` (another scope with runs: refused without ``--force``), ``empty`` (another scope but
-    no run: taken over)"""
-    n_records: int
-    """run records in the folder"""
-    old: Scope | None
-    """the folder's scope"""
-    differences: tuple[str, ...] = ()
-    """for ``other`` / ``empty``: what differs (:func:`differences`)"""
-
-    def refusal(self, new_folder: str = "--name NAME") -> str:
-        """The one-line refusal of a run of another scope (``new_folder``: how to name a new folder)."""
-        assert self.old is not None
-        return (f"{self.out} holds {_runs(self.n_records)} of {self.old.describe()}; this run differs in "
-                f"{'; '.join(self.differences)}: use --force to replace them, or {new_folder} for a new folder")
-
-
-def check_folder(out_dir: str | Path, scope: Scope) -> FolderCheck:
-    """Compare ``scope`` with what the folder holds; reads only."""
-    out = Path(out_dir)
-    n = count_records(out)
-    old = read_scope(out)
-    if old is None:
-        return FolderCheck(out, "unknown" if n else "new", n, None)
-    diffs = tuple(differences(old, scope))
-    if not diffs:
-        return FolderCheck(out, "same", n, old)
-    return FolderCheck(out, "other" if n else "empty", n, old, diffs)
-
-
-def clear_results(out_dir: str | Path) -> None:
-    """Remove a folder's records, tables and manifests (:data:`RECORD_DIRS`, :data:`OUTPUT_FILES`); keep the rest."""
-    out = Path(out_dir)
-    for d in RECORD_DIRS:
-        if (out / d).is_dir():
-            shutil.rmtree(out / d)
-    for f in OUTPUT_FILES:
-        (out / f).unlink(missing_ok=True)
-
-
-def claim_folder(out_dir: str | Path, scope: Scope, force: bool = False,
-                 new_folder: str = "--name NAME") -> FolderCheck:
-    """Make the folder this scope's before anything runs: refuse another scope, or replace it with ``force``.
-
-    Raises :class:`ScopeError` (the :meth:`FolderCheck.refusal` line) when the folder holds runs of another scope
-    and ``force`` is not set; with ``force`` the folder's runs, tables and manifests are removed first (the run
-    starts over). Then ``scope.json`` is written. Returns the check made before any change. A folder of committed
-    results is refused to a dirty code version (:func:`~akhcfs_sumo.provenance.check_clean_for_committed`).
-    """
-    check_clean_for_committed(Path(out_dir))
-    check = check_folder(out_dir, scope)
-    if check.state == "other" and not force:
-        raise ScopeError(check.refusal(new_folder))
-    if force and (check.n_records or check.old is not None):
-        clear_results(out_dir)
-    atomic_write_json(Path(out_dir) / SCOPE_FILE, scope.to_dict())
-    return check
-
-
-def _runs(n: int) -> str:
-    """``1 run``, ``2 runs``."""
-    return _count(n, "run")
-
-
-def folder_verdict(check: FolderCheck, force: bool = False) -> str:
-    """What a run would do with the folder, in words (for ``--dry-run``)."""
-    n = _runs(check.n_records)
-    if force and (check.n_records or check.old is not None):
-        return f"holds {n}: --force removes them and every run runs again"
-    return {
-        "new": "new folder",
-        "same": f"holds {n} of this scope: the run resumes",
-        "unknown": f"holds {n} of no recorded scope: the run reuses those of the same key",
-        "empty": "holds another scope but no run: the run takes it over",
-        "other": f"holds {n} of another scope: the run is refused without --force",
-    }[check.state]
-
-
-def dry_run_lines(command: str, n_runs: int, breakdown: str, n_done: int, check: FolderCheck, scope: Scope,
-                  force: bool = False, new_folder: str = "--name NAME") -> list[str]:
-    """``--dry-run``'s plan: the runs (already done, to run), the folder and what a run would do with it, the scope.
-
-    Where the run would be refused, a last line gives the refusal (:meth:`FolderCheck.refusal`).
-    """
-    replace = force and (check.n_records > 0 or check.old is not None)
-    refused = check.state == "other" and not force
-    to_run = "none (refused)" if refused else str(n_runs if replace else n_runs - n_done)
-    lines = [f"akhcfs {command} --dry-run: nothing is run or written",
-             f"  runs:   {n_runs} ({breakdown}); {n_done} already done in the folder, to run: {to_run}",
-             f"  folder: {check.out} ({folder_verdict(check, force)})",
-             f"  scope:  {scope.describe()}"]
-    if refused:
-        lines.append(f"  refused: {check.refusal(new_folder)}")
-    return lines

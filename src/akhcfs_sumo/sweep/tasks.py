@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from akhcfs_sumo.config import Config, build_config, config_hash
+from akhcfs_sumo.config import Config, build_config
 from akhcfs_sumo.controllers import available, make_controller
 from akhcfs_sumo.data.events import Catalogue, Event
 from akhcfs_sumo.errors import ConfigError, DataError, UserError
@@ -27,6 +27,7 @@ from akhcfs_sumo.sim.cosim import road_length
 from akhcfs_sumo.sim.run import check_fits
 from akhcfs_sumo.stress import is_stress
 from akhcfs_sumo.sweep.case2 import case2_event
+from akhcfs_sumo.sweep.keys import Input, content_hash, controller_inputs, legacy_hash, note_plugin, setup_hash
 
 
 class SweepError(UserError):
@@ -38,12 +39,13 @@ class Task:
     """One unit of work: a run (``mode = "run"``) or a companion window of a collision (``mode = "window"``).
 
     Attributes:
-        key: the record's file name stem.
+        key: the record's file name stem (:func:`task_key` of the content hash, :mod:`akhcfs_sumo.sweep.keys`).
         mode: ``run`` or ``window``.
         controller: registered controller name.
         controller_options: keyword options of :func:`~akhcfs_sumo.controllers.make_controller`.
         cfg: the run's configuration.
-        config_hash: hash of the configuration, the controller's description and its options (if any).
+        config_hash: hash of the configuration, the controller's description, its options (if any) and the
+            digests of the files it reads (:func:`~akhcfs_sumo.sweep.keys.content_hash`).
         scenario: H/A string.
         event: the leader event.
         seed: the run's seed.
@@ -52,7 +54,9 @@ class Task:
         energy: read SUMO's fuel and CO2 every step (the energy metrics; without, they are NaN).
         stress: compute the full-braking avoidability of every follower (stress events).
         window: for ``mode = "window"``: ``{"start", "end", "vehicles", "of"}`` (rows, vehicle indices, source key).
-
+        legacy_key: the key the versions before content keys gave the same task (their records may be adopted,
+            :mod:`akhcfs_sumo.sweep.legacy`).
+        inputs: the files the controller reads (their digests are in ``config_hash``).
     """
 
     key: str
@@ -69,6 +73,8 @@ class Task:
     stress: bool = False
     window: dict[str, Any] | None = None
     energy: bool = True
+    legacy_key: str | None = None
+    inputs: tuple[Input, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -86,7 +92,8 @@ class Plan:
     cfgs: dict[str, Config]
     """per controller, its configuration"""
     config_hash: dict[str, str]
-    """per controller, the hash of its configuration, description and options (part of every key)"""
+    """per controller, the hash of its configuration, description, options and the digests of the files it reads
+    (:func:`~akhcfs_sumo.sweep.keys.content_hash`; part of every key)"""
     describe: dict[str, Any]
     """per controller, ``Controller.describe()``"""
     options: dict[str, dict[str, Any]]
@@ -103,15 +110,27 @@ class Plan:
     """the runs, in the order seed, event, scenario, controller"""
     energy: bool = True
     """runs read SUMO's fuel and CO2 (the energy metrics; part of the key when off)"""
+    setup_hash: dict[str, str] | None = None
+    """per controller, the hash of what the user chose: configuration without the policy path, options"""
+    legacy_hash: dict[str, str] | None = None
+    """per controller, the hash of the keys before content keys (configuration with the path, description)"""
+    inputs: dict[str, tuple[Input, ...]] | None = None
+    """per controller, the files it reads with their digests"""
 
 
 def import_plugins(modules: Iterable[str]) -> None:
-    """Import each module (e.g. one registering a controller); SweepError naming the module if it fails."""
+    """Import each module (e.g. one registering a controller); SweepError naming the module if it fails.
+
+    The controller names each first import made available are noted (:func:`~akhcfs_sumo.sweep.keys.note_plugin`):
+    the module's source is then one of those controllers' inputs, part of their runs' keys.
+    """
     for m in modules:
+        before = available()
         try:
             importlib.import_module(m)
         except Exception as exc:
             raise SweepError(f"plugin module {m!r} could not be imported ({type(exc).__name__}: {exc})") from None
+        note_plugin(m, before)
 
 
 def event_digest(event: Event) -> str:
@@ -224,6 +243,9 @@ def plan_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Seq
     options = {c: dict((controller_options or {}).get(c, {})) for c in ctl_names}
     cfgs: dict[str, Config] = {}
     chash: dict[str, str] = {}
+    setup: dict[str, str] = {}
+    legacy: dict[str, str] = {}
+    inputs: dict[str, tuple[Input, ...]] = {}
     describe: dict[str, Any] = {}
     road = road_length()
     for c in ctl_names:
@@ -231,10 +253,10 @@ def plan_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Seq
         ctl = make_controller(c, cfg, **options[c])
         describe[c] = ctl.describe()
         cfgs[c] = cfg
-        hashed: dict[str, Any] = {"config": cfg.to_dict(), "controller": describe[c]}
-        if options[c]:  # only then: the keys of runs without options are those of earlier versions
-            hashed["options"] = dict(sorted(options[c].items()))
-        chash[c] = config_hash(hashed)
+        inputs[c] = tuple(controller_inputs(ctl, c, plugins))
+        chash[c] = content_hash(cfg, describe[c], options[c], inputs[c])
+        setup[c] = setup_hash(cfg, options[c])
+        legacy[c] = legacy_hash(cfg, describe[c], options[c])
         bad_dt = [e.event_id for e in events if abs(e.dt - cfg.sim.dt) > 1e-12]
         if bad_dt:
             raise DataError(f"event {bad_dt[0]} is sampled at {events[ids.index(bad_dt[0])].dt} s but sim.dt is "
@@ -249,14 +271,15 @@ def plan_sweep(controllers: Sequence[str], scenarios: Sequence[str], events: Seq
             for sc in scs:
                 for c in ctl_names:
                     key = task_key(c, sc, ev, seed, chash[c], max_steps, energy=energy)
+                    old = task_key(c, sc, ev, seed, legacy[c], max_steps, energy=energy)
                     tasks.append(Task(key, "run", c, tuple(sorted(options[c].items())), cfgs[c], chash[c], sc, ev,
                                       seed, max_steps, ev.event_id in keep, is_stress(ev.event_id),
-                                      energy=energy))
+                                      energy=energy, legacy_key=old, inputs=inputs[c]))
     keys = [t.key for t in tasks]
     if len(set(keys)) != len(keys):
         raise SweepError("two tasks have the same key (controller names differing only in case?)")
     return Plan(ctl_names, scs, list(events), seed_list, cfgs, chash, describe, options, max_steps, len(ngsim), case2,
-                sorted(keep), tasks, energy)
+                sorted(keep), tasks, energy, setup, legacy, inputs)
 
 
 def companion_tasks(plan: Plan, read_run: Callable[[Task], dict[str, Any] | None],
@@ -283,12 +306,15 @@ def companion_tasks(plan: Plan, read_run: Callable[[Task], dict[str, Any] | None
         for c in plan.controllers:
             if c == t.controller:
                 continue
-            key = task_key(c, t.scenario, t.event, t.seed, plan.config_hash[c], t.max_steps,
-                           {k: spec[k] for k in ("start", "end", "vehicles")}, energy=plan.energy)
+            where = {k: spec[k] for k in ("start", "end", "vehicles")}
+            key = task_key(c, t.scenario, t.event, t.seed, plan.config_hash[c], t.max_steps, where,
+                           energy=plan.energy)
             if key in seen:
                 continue
             seen.add(key)
+            old = (task_key(c, t.scenario, t.event, t.seed, plan.legacy_hash[c], t.max_steps, where,
+                            energy=plan.energy) if plan.legacy_hash else None)
             out.append(Task(key, "window", c, tuple(sorted(plan.options[c].items())), plan.cfgs[c],
                             plan.config_hash[c], t.scenario, t.event, t.seed, t.max_steps, window=spec,
-                            energy=plan.energy))
+                            energy=plan.energy, legacy_key=old, inputs=(plan.inputs or {}).get(c, ())))
     return out
