@@ -212,7 +212,7 @@ def round_two_cases(tmp: Path) -> list[tuple[str, list[str], str]]:
                   "v": np.full(300, 10.0)}).to_csv(stress_user, index=False)
     C.append(("user id like a stress id", [*exp, "--data", str(stress_user), "--split", "all"], "stress:"))
     prev = tmp / "scoped"
-    C.append(("scope of another run", [*exp, "--events", "1", "--out", str(prev), "SETUP:scope"], r"--force"))
+    C.append(("scope of another run", [*exp, "--events", "3", "--out", str(prev), "SETUP:scope"], r"--force"))
     tr = tmp / "traj.csv"
     tr.write_text("k,t,vehicle\n")
     C.append(("plot from csv with run options", ["plot", "--from-csv", str(tr), "--scenario", "HAAA", "--out",
@@ -236,7 +236,7 @@ def test_bad_input_corpus(tmp_path: Path, capsys, monkeypatch):
             k, v = e[4:].split("=", 1)
             monkeypatch.setenv(k, v)
         out = tmp_path / f"out_{len(failures)}_{re.sub(r'[^A-Za-z0-9]', '_', name)}"
-        if "SETUP:scope" in argv:  # the folder holds runs of another scope: make them first
+        if "SETUP:scope" in argv:  # the folder holds runs of another scope (2 events, not inside 3): make them first
             argv = [a for a in argv if a != "SETUP:scope"]
             out = Path(argv[argv.index("--out") + 1])
             assert main([*argv[:argv.index("--events")], "--events", "2", "--out", str(out)]) == 0

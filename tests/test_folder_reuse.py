@@ -113,10 +113,10 @@ def test_the_lock_is_reentrant_exclusive_and_released_by_a_killed_holder(tmp_pat
         assert p.stdout is not None and p.stdout.readline().strip() == "held"
         info = holder(tmp_path)
         assert info is not None and info["pid"] == p.pid and info["command"] == "experiment"
-        with pytest.raises(FolderBusyError, match=rf"^{re.escape(str(tmp_path))} is being written by pid {p.pid} on "
-                                                   rf"host {re.escape(socket.gethostname())} \(akhcfs experiment, "):
-            with folder_lock(tmp_path, "evaluate"):
-                pass
+        busy = rf"^{re.escape(str(tmp_path))} is being written by pid {p.pid} on host " \
+               rf"{re.escape(socket.gethostname())} \(akhcfs experiment, since "
+        with pytest.raises(FolderBusyError, match=busy), folder_lock(tmp_path, "evaluate"):
+            pass
         p.send_signal(signal.SIGKILL)
         p.wait(30)
         assert holder(tmp_path) is None  # the kernel released it: no stale lock

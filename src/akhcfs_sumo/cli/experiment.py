@@ -45,7 +45,8 @@ def run(args: argparse.Namespace) -> int:
     """Run a controller on every event of a split in the given scenarios (``--dry-run``: only say what would run).
 
     The default folder name says the scope (:func:`~akhcfs_sumo.sweep.scope.scoped_name`); a folder holding runs
-    of another scope is refused unless ``--force``. ``--plots [N]`` then draws every run (the first N) to
+    of another scope is refused unless ``--force``, and one whose scope covers this one is reused, this run's
+    tables going to its view (:mod:`akhcfs_sumo.sweep.folder`). ``--plots [N]`` then draws every run (the first N) to
     ``<out>/plots/`` (:func:`~akhcfs_sumo.plot.plot_tasks`).
     """
     scenarios = expand_scenarios(args.scenario, n_followers=args.followers)

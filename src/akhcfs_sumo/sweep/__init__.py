@@ -8,7 +8,8 @@ path is the same.
 The single-controller experiment runs the same tasks in the calling process.
 
 Each finished run's record is written atomically by the parent to ``<out>/runs/<key>.json`` (key: controller,
-scenario, event id, seed, config hash and event content hash): the per-follower rows (the metrics of
+scenario, event id, seed, the event's content hash and the controller's content hash: its configuration, options
+and the digests of every file it reads, :mod:`~akhcfs_sumo.sweep.keys`): the per-follower rows (the metrics of
 :mod:`akhcfs_sumo.metrics` plus string stability, energy, leader speeds, avoidability on stress events), the run
 info, SUMO's fuel/CO2 per vehicle, and what the report needs beyond the table (for a collision the last 50 steps
 of the colliding vehicle, its predecessor and the one ahead of that; for the Case-2 event the last follower's speed
@@ -27,12 +28,15 @@ Outputs (``<out>/``): ``results.csv`` (one row per follower of every run), ``run
 (provenance: configs and their hashes, seeds, code and data versions, machine) and ``summary.md``.
 ``akhcfs report`` turns them into the paper's tables and figures.
 
-Modules, in the order the data flows: :mod:`~akhcfs_sumo.sweep.tasks` (the plan: tasks, keys, validation),
+Modules, in the order the data flows: :mod:`~akhcfs_sumo.sweep.keys` (what a key is made of: the files a
+controller reads, their digests), :mod:`~akhcfs_sumo.sweep.tasks` (the plan: tasks, keys, validation),
 :mod:`~akhcfs_sumo.sweep.case2` (the Case-2 event rule), :mod:`~akhcfs_sumo.sweep.worker` (one task in a worker),
 :mod:`~akhcfs_sumo.sweep.records` (what a record holds, the column lists), :mod:`~akhcfs_sumo.sweep.pool`
 (process pool / Ray, crashes, interruption, in-process), :mod:`~akhcfs_sumo.sweep.results` (records on disk and
-the tables), :mod:`~akhcfs_sumo.sweep.summary` (the summary pages) and :mod:`~akhcfs_sumo.sweep.runner` (the
-resumable runner and :func:`run_sweep`).
+the tables; :mod:`~akhcfs_sumo.sweep.legacy`: records of the old key form), :mod:`~akhcfs_sumo.sweep.scope` and
+:mod:`~akhcfs_sumo.sweep.folder` (a folder's scope, what a run does with the folder, sub-scope views),
+:mod:`~akhcfs_sumo.sweep.lock` (one writer per folder), :mod:`~akhcfs_sumo.sweep.summary` (the summary pages)
+and :mod:`~akhcfs_sumo.sweep.runner` (the resumable runner and :func:`run_sweep`).
 """
 
 from akhcfs_sumo.sweep.case2 import case2_event
