@@ -197,3 +197,25 @@ def test_legacy_check_needs_the_committed_bytes(tmp_path: Path):
     assert not check.verified({"info": {"code_version": "0123456789ab-dirty"}}, [Input("policy", f, "d")])
     assert not check.verified({"info": {}}, [Input("policy", f, "d")])
     assert blob_id(b"abc") == "f2ba8f84ab5c1bce84a7b441cb1959cfc7093b7f"  # git hash-object of "abc"
+
+
+def test_files_a_controller_names_are_in_its_key(tmp_path: Path, cfg):
+    from akhcfs_sumo.controllers.cacc import CACCController
+    from akhcfs_sumo.sweep.keys import content_hash, controller_inputs
+
+    table = tmp_path / "table.bin"
+    table.write_bytes(b"one")
+
+    class WithTable(CACCController):
+        name = "with_table"
+
+        def input_files(self) -> list[Path]:
+            return [table]
+
+    ctl = WithTable(cfg)
+    inputs = controller_inputs(ctl, "with_table")
+    assert [(i.role, i.path) for i in inputs] == [("code", Path(__file__).resolve()), ("file", table.resolve())]
+    before = content_hash(cfg, ctl.describe(), {}, inputs)
+    table.write_bytes(b"two")
+    assert content_hash(cfg, ctl.describe(), {}, controller_inputs(ctl, "with_table")) != before
+    assert controller_inputs(CACCController(cfg), "cacc") == []  # the package's own code: no input

@@ -102,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
               f"results, summary and scope are in {tables}/)\n")
     print(format_table(tab))
     if args.plots is not None:
-        _write_plots(plan.tasks, args.plots, out, df, progress=not args.no_progress)
+        _write_plots(plan.tasks, args.plots, tables, df, progress=not args.no_progress)
     return 0
 
 
