@@ -10,7 +10,14 @@ writes ``report.md`` and ``figures/*.png`` (by default into the same ``experimen
   steps), Figure 13 (the last follower's speed in every scenario for the Case-2 event);
 * beyond the paper: string stability, energy (SUMO's fuel and CO2 per vehicle-km), the stress events
   (collisions on avoidable and on unavoidable events apart);
-* a "differences from the paper" section generated from the numbers, and the provenance;
+* a "differences from the paper" section generated from the numbers, ending with where they may come from, each
+  reason written from the sweep's own records (:mod:`~akhcfs_sumo.report.facts`, :mod:`~akhcfs_sumo.report.reasons`;
+  the few hand-written sentences labelled and dated), and the provenance;
+* the whole text checked against those records before it is written (:mod:`~akhcfs_sumo.report.claims`: a report
+  never names another site's data, a held-back result its policy's training does not hold, or a count of events
+  no record has);
+* for a sweep of stress events only, none of the paper's (empty) tables and figures: a summary of the stress
+  events, what ran, the stress section and the provenance;
 * at the top, a generated summary (:mod:`~akhcfs_sumo.report.summary`): the best controller per metric here
   (collisions, TTC, jerk, speed, time-headway error) with the numbers, and where the paper's best differs.
 
@@ -19,13 +26,17 @@ are numpy's default (linear interpolation between order statistics).
 
 Modules: :mod:`~akhcfs_sumo.report.paper` (the paper's numbers, names, colours), :mod:`~akhcfs_sumo.report.tables`
 (the tables), :mod:`~akhcfs_sumo.report.figures` (the figures), :mod:`~akhcfs_sumo.report.differences` (the
-comparison with the paper), :mod:`~akhcfs_sumo.report.summary` (the opening summary),
+comparison with the paper), :mod:`~akhcfs_sumo.report.facts` (the sweep's records),
+:mod:`~akhcfs_sumo.report.reasons` (where the differences may come from), :mod:`~akhcfs_sumo.report.claims` (the
+text checked against the records), :mod:`~akhcfs_sumo.report.summary` (the opening summary),
 :mod:`~akhcfs_sumo.report.render` (the Markdown, one function per section) and
 :mod:`~akhcfs_sumo.report.build` (:func:`build_report`).
 """
 
 from akhcfs_sumo.report.build import build_report
-from akhcfs_sumo.report.differences import REASONS, differences
+from akhcfs_sumo.report.claims import check_claims
+from akhcfs_sumo.report.differences import differences
+from akhcfs_sumo.report.facts import ReportFacts, gather_facts
 from akhcfs_sumo.report.paper import (
     DISPLAY,
     METRICS,
@@ -35,12 +46,13 @@ from akhcfs_sumo.report.paper import (
     STAT_NAMES,
     name_of,
 )
+from akhcfs_sumo.report.reasons import HAND_NOTES, reasons
 from akhcfs_sumo.report.render import ReportData, md_table, render
 from akhcfs_sumo.report.summary import CRITERIA, ranked, summary_lines
 from akhcfs_sumo.report.tables import choose_case1, five_numbers
 
 __all__ = [
-    "CRITERIA", "DISPLAY", "METRICS", "PAPER_COLLISIONS", "PAPER_STATS", "PAPER_STEPS_PER_CONTROLLER", "REASONS",
-    "STAT_NAMES", "ReportData", "build_report", "choose_case1", "differences", "five_numbers", "md_table", "name_of",
-    "ranked", "render", "summary_lines",
+    "CRITERIA", "DISPLAY", "HAND_NOTES", "METRICS", "PAPER_COLLISIONS", "PAPER_STATS", "PAPER_STEPS_PER_CONTROLLER",
+    "STAT_NAMES", "ReportData", "ReportFacts", "build_report", "check_claims", "choose_case1", "differences",
+    "five_numbers", "gather_facts", "md_table", "name_of", "ranked", "reasons", "render", "summary_lines",
 ]

@@ -1,8 +1,10 @@
 """``build_report``: a sweep folder in, ``report.md`` and ``figures/*.png`` out.
 
-Reads the sweep's tables (:func:`~akhcfs_sumo.sweep.results.load_tables`), computes the paper's tables
-(:mod:`~akhcfs_sumo.report.tables`), draws the figures (:mod:`~akhcfs_sumo.report.figures`) and writes the text
-(:mod:`~akhcfs_sumo.report.render`).
+Reads the sweep's tables (:func:`~akhcfs_sumo.sweep.results.load_tables`) and records
+(:func:`~akhcfs_sumo.report.facts.gather_facts`), computes the paper's tables (:mod:`~akhcfs_sumo.report.tables`),
+draws the figures (:mod:`~akhcfs_sumo.report.figures`; none of the paper's without recorded events, and a figure
+of an earlier report that is not drawn again is removed), writes the text (:mod:`~akhcfs_sumo.report.render`) and
+checks it against the records (:func:`~akhcfs_sumo.report.claims.check_claims`) before writing it.
 """
 
 from __future__ import annotations
@@ -15,7 +17,9 @@ import pandas as pd
 
 from akhcfs_sumo.errors import UserError
 from akhcfs_sumo.io import atomic_write_text
-from akhcfs_sumo.provenance import check_clean_for_committed
+from akhcfs_sumo.provenance import check_clean_for_committed, code_version
+from akhcfs_sumo.report.claims import check_claims
+from akhcfs_sumo.report.facts import gather_facts
 from akhcfs_sumo.report.figures import (
     figure_box,
     figure_by_leader_speed,
@@ -73,6 +77,17 @@ def _figures_3_11(res: pd.DataFrame, ctl: list[str], figs: Path) -> tuple[dict[s
     return fig, drawn
 
 
+FIGURE_FILES = ("fig3_ttc_hist.png", "fig4_ttc_box.png", "fig5_ttc_count_by_leader_speed.png", "fig6_jerk_hist.png",
+                "fig7_jerk_box.png", "fig8_jerk_by_leader_speed.png", "fig9_speed_hist.png", "fig10_speed_box.png",
+                "fig11_speed_by_leader_speed.png", "fig12_collision_case.png", "fig13_case2_last_follower.png",
+                "string_stability_by_position.png")
+"""Every figure file a report draws (one not drawn this time is removed from the report's ``figures/``)."""
+
+
+class ReportError(UserError):
+    """The report's text contradicts its sweep's records (nothing is written)."""
+
+
 def build_report(sweep_dir: str | Path, out_dir: str | Path | None = None) -> dict[str, Any]:
     """Write ``report.md`` and ``figures/*.png`` for a sweep folder; return the computed tables and paths.
 
@@ -98,7 +113,8 @@ def build_report(sweep_dir: str | Path, out_dir: str | Path | None = None) -> di
     sets = split_sets(data["results"], data["runs"])
     res, runs = sets["res"], sets["runs"]
 
-    fig, drawn = _figures_3_11(res, ctl, figs)
+    n_events = int(runs["event_id"].nunique()) if len(runs) else 0
+    fig, drawn = _figures_3_11(res, ctl, figs) if n_events else ({}, {"ttc_hist": {}})
     case1 = choose_case1(runs, data["cases"], ctl)
     case1_detail = None
     if case1["status"] == "ok" or case1["status"] == "no_companion":
@@ -111,22 +127,31 @@ def build_report(sweep_dir: str | Path, out_dir: str | Path | None = None) -> di
     if case2:
         fig["fig13"] = figs / "fig13_case2_last_follower.png"
         n13 = figure_case2(sdir, runs, case2["event_id"], ctl, scs, fig["fig13"])
-    fig["string_stability"] = figs / "string_stability_by_position.png"
-    figure_string_stability(res, ctl, fig["string_stability"])
+    if n_events:
+        fig["string_stability"] = figs / "string_stability_by_position.png"
+        figure_string_stability(res, ctl, fig["string_stability"])
+    facts = gather_facts(man, runs)
 
     rd = ReportData(
         manifest=man, tables=data, controllers=ctl, scenarios=scs,
-        n_events=int(runs["event_id"].nunique()) if len(runs) else 0, collisions=collision_tables(runs, ctl, scs),
+        n_events=n_events, collisions=collision_tables(runs, ctl, scs),
         stats=stats_tables(res, ctl), jerk=jerk_counts(res, ctl), ttc_hist=drawn["ttc_hist"], case1=case1,
         case1_detail=case1_detail, case2=case2, n_fig13=n13,
         string_stability=string_stability_tables(res, runs, ctl, scs), energy=energy_tables(res, ctl, scs),
         stress=stress_tables(sets["res_stress"], sets["runs_stress"], ctl), figures=fig, out=out,
-        headway=headway_tables(res, ctl))
+        headway=headway_tables(res, ctl), facts=facts, rendered_by=code_version())
     md = render(rd)
+    problems = check_claims(md, facts)
+    if problems:
+        raise ReportError(f"the report of {sdir} contradicts its sweep's records ({len(problems)}): "
+                          + "; ".join(problems)[:1500])
+    for name in FIGURE_FILES:
+        if figs / name not in fig.values() and (figs / name).is_file():
+            (figs / name).unlink()
     path = out / "report.md"
     atomic_write_text(path, md)
     return {"path": path, "figures": fig, "collisions": rd.collisions, "stats": rd.stats, "jerk": rd.jerk,
-            **drawn, "case1": case1, "case1_detail": case1_detail, "case2": case2,
+            **drawn, "facts": facts, "case1": case1, "case1_detail": case1_detail, "case2": case2,
             "string_stability": rd.string_stability, "energy": rd.energy, "stress": rd.stress, "headway": rd.headway,
             "summary": summary_lines(ctl, rd.collisions, rd.stats, rd.headway, rd.n_events, len(scs),
                                      man.get("max_steps")), "markdown": md}

@@ -1,6 +1,7 @@
-"""The report's "differences from the paper": bullets generated from the numbers, and the likeliest reasons.
+"""The report's "differences from the paper": bullets generated from the numbers.
 
-Nothing in the code is tuned to match the paper; :data:`REASONS` is text the lead refines.
+Nothing in the code is tuned to match the paper. Where the differences may come from is written from the sweep's
+own records by :mod:`~akhcfs_sumo.report.reasons`.
 """
 
 from __future__ import annotations
@@ -10,7 +11,14 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from akhcfs_sumo.report.paper import METRICS, PAPER_COLLISIONS, PAPER_STATS, name_of
+from akhcfs_sumo.report.paper import (
+    METRICS,
+    PAPER_COLLISIONS,
+    PAPER_SCENARIOS,
+    PAPER_STATS,
+    PAPER_TEST_EVENTS,
+    name_of,
+)
 
 
 def differences(ctl: Sequence[str], col: dict[str, Any], stats: dict[str, Any], jerk: dict[str, Any],
@@ -21,7 +29,8 @@ def differences(ctl: Sequence[str], col: dict[str, Any], stats: dict[str, Any], 
     if paper_ctl:
         here = ", ".join(f"{name_of(c)} {col['total'][c]} (paper {PAPER_COLLISIONS[c]})" for c in paper_ctl)
         out.append(f"**Collisions** (Table 3): {here}, on {n_events} recorded test events x "
-                   f"{len(col['by_scenario'][paper_ctl[0]])} scenarios here against 456 x 15 in the paper.")
+                   f"{len(col['by_scenario'][paper_ctl[0]])} scenarios here against {PAPER_TEST_EVENTS} x "
+                   f"{PAPER_SCENARIOS} in the paper.")
         order_paper = sorted(paper_ctl, key=lambda c: -PAPER_COLLISIONS[c])
         vals = [col["total"][c] for c in order_paper]
         if len(paper_ctl) > 1:
@@ -69,27 +78,3 @@ def differences(ctl: Sequence[str], col: dict[str, Any], stats: dict[str, Any], 
     if "akhcfs" not in ctl:
         out.append("AK-HCFS is not part of this sweep; its columns are missing.")
     return out
-
-
-REASONS = [
-    "TD3 model selection: our TD3 is the policy of the best of 30 noise-free evaluations on held-back training "
-    "events (R19); the paper does not say which policy it tested. The last policy of the same training collided in "
-    "174 of 210 held-back runs (controllers/td3_learning_curve.png): the paper's reward has no collision term and "
-    "ending an episode early raises the return (R25), so an unselected TD3 drifts towards collisions. This is the "
-    "likeliest reason why our TD3 has far fewer collisions than the paper's 58, and why HCFS and AK-HCFS, which build "
-    "on it, have none to remove.",
-    "Data: NGSIM I-80 instead of US-101 (no US-101 data was obtainable offline; docs/paper_readings.md R12). I-80 "
-    "4:00-4:15 pm is congested: the leaders are slower (mean AV speed here about 8 m/s against the paper's median "
-    "10.6 m/s in Table 6) and there is stop-and-go, so the speeds, TTC and jerk distributions differ.",
-    "Size: 143 test events instead of 456 (our catalogue has 475 events after the paper's filters and near-duplicate "
-    "removal, split 70/30), so collision counts scale down and rare events may be missing altogether.",
-    "Our readings of the paper's open points (docs/paper_readings.md), notably the CACC standstill distance (R7), "
-    "the CACC output bounded before blending (R24), the comfort-term scale (R10), TD3's policy_delay (R16), the "
-    "hybrids' constant-speed head prediction (R5), the MCTS reward and action set (R22, R23) and the vehicle length "
-    "(R3).",
-    "The paper's per-vehicle statistics may include colliding vehicles and human drivers differently from ours "
-    "(here: AVs only in Tables 4-6, every follower in the 'all followers' tables; a colliding run ends at contact). "
-    "The paper's TD3 row of Table 4 (minimum and Q1 of 0) suggests many vehicles at contact or nearly so.",
-    "SUMO's IDM for the human drivers (R11) differs from Eqs. (23)-(24) at the free-road and braking limits.",
-]
-"""The likeliest reasons for differences, as text the lead refines (nothing in the code is tuned to the paper)."""

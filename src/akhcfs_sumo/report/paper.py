@@ -44,6 +44,18 @@ METRICS = {"mean_ttc": ("mean TTC within 0-2.7 s", "s", 4), "mean_abs_jerk": ("m
 PAPER_STEPS_PER_CONTROLLER = 4_157_745
 """Simulation steps of the paper's evaluation per controller (Section 4.3)."""
 
+PAPER_EVENTS = 1520
+"""Events of the paper's data after its filters (Section 4.1)."""
+
+PAPER_TRAIN_EVENTS = 1064
+"""The paper's training events (Section 4.1)."""
+
+PAPER_TEST_EVENTS = 456
+"""The paper's test events (Section 4.1; Table 3 is over these x :data:`PAPER_SCENARIOS`)."""
+
+PAPER_SCENARIOS = 15
+"""The paper's mixed-traffic scenarios (four followers, at least one AV)."""
+
 
 def name_of(controller: str) -> str:
     """Display name of a controller."""

@@ -3,7 +3,10 @@
 :func:`render` puts the sections together: the generated summary (:mod:`~akhcfs_sumo.report.summary`: the best
 controller per metric here, and where the paper differs), then in the paper's order what ran, Table 3, Tables 4-6,
 Figures 3-11, Case 1 (Fig. 12), Case 2 (Fig. 13), string stability, time-headway error, energy and stress events
-beyond the paper, the differences from the paper and the provenance.
+beyond the paper, the differences from the paper (ending with where they may come from, written from the sweep's
+records: :mod:`~akhcfs_sumo.report.reasons`) and the provenance. A sweep of stress events only has none of the
+paper's tables and figures to show: its report (:data:`STRESS_ONLY_SECTIONS`) opens with a summary of the stress
+events, then what ran, the stress section and the provenance.
 """
 
 from __future__ import annotations
@@ -14,9 +17,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from akhcfs_sumo.report.differences import REASONS, differences
+from akhcfs_sumo.provenance import code_version
+from akhcfs_sumo.report.differences import differences
+from akhcfs_sumo.report.facts import ReportFacts
 from akhcfs_sumo.report.paper import METRICS, PAPER_COLLISIONS, PAPER_STATS, STAT_NAMES, name_of
-from akhcfs_sumo.report.summary import summary_lines
+from akhcfs_sumo.report.reasons import reasons
+from akhcfs_sumo.report.summary import stress_summary_lines, summary_lines
 from akhcfs_sumo.report.tables import truthy
 
 
@@ -62,6 +68,11 @@ class ReportData:
     """the folder of ``report.md`` (figure links are relative to it)"""
     headway: dict[str, Any] | None = None
     """the AVs' time-headway error (:func:`~akhcfs_sumo.report.tables.headway_tables`; None: not computed)"""
+    facts: ReportFacts | None = None
+    """the sweep's records the prose is written from (:func:`~akhcfs_sumo.report.facts.gather_facts`; None: the
+    differences end without their reasons)"""
+    rendered_by: str | None = None
+    """the code version that renders the report (None: :func:`~akhcfs_sumo.provenance.code_version` now)"""
 
 
 def _f(v: Any, nd: int = 4) -> str:
@@ -181,9 +192,11 @@ def _header(rd: ReportData) -> list[str]:
           + f", {len(scs)} scenarios, seeds "
           f"{', '.join(str(x) for x in man['seeds'])}: {len(data['runs'])} runs in all "
           f"({int(data['runs']['steps'].sum()) if len(data['runs']) else 0:,} simulation steps; the paper: "
-          "4,157,745 per controller). The paper's tables and figures below use the recorded events only; the "
-          "stress events are reported apart. Per-vehicle statistics are over the **AVs** (the vehicles the "
-          "controllers drive) unless a table says 'all followers'."
+          "4,157,745 per controller). "
+          + ("The paper's tables and figures below use the recorded events only; the stress events are reported "
+             "apart. Per-vehicle statistics are over the **AVs** (the vehicles the controllers drive) unless a table "
+             "says 'all followers'." if n_events else
+             "Without recorded events there are none of the paper's tables and figures; the stress events follow.")
           + (f" **Every run was cut at {man['max_steps']} steps** (`--max-steps`): not the paper's evaluation."
              if man.get("max_steps") else ""), ""]
     return L
@@ -437,16 +450,25 @@ def _stress(rd: ReportData) -> list[str]:
 
 
 def _differences(rd: ReportData) -> list[str]:
-    """The differences from the paper, generated from the numbers, and the likeliest reasons."""
+    """The differences from the paper, generated from the numbers, and where they may come from."""
     ctl, n_events, col = rd.controllers, rd.n_events, rd.collisions
     stats, jerk, ttc_hist = rd.stats, rd.jerk, rd.ttc_hist
     L: list[str] = []
     L += ["## Differences from the paper", "", "Generated from the numbers above:", ""]
     L += [f"- {x}" for x in differences(ctl, col, stats, jerk, ttc_hist, n_events)]
-    L += ["", "Likeliest reasons (to be refined; nothing here was tuned to match the paper):", ""]
-    L += [f"- {x}" for x in REASONS]
+    why = reasons(rd.facts, col, stats) if rd.facts is not None else []
+    if why:
+        L += ["", "Where they may come from, each written from this sweep's records (the policy's training record, "
+              "the events' catalogue, the configurations; hand-written sentences are labelled and dated; nothing "
+              "here was tuned to match the paper):", ""]
+        L += [f"- {x}" for x in why]
     L += [""]
     return L
+
+
+def _stress_summary(rd: ReportData) -> list[str]:
+    """The summary of a stress-only report: collisions on avoidable and unavoidable stress events."""
+    return stress_summary_lines(rd.controllers, rd.stress, len(rd.scenarios))
 
 
 def _provenance(rd: ReportData) -> list[str]:
@@ -471,7 +493,8 @@ def _provenance(rd: ReportData) -> list[str]:
           f"- machine: {mach.get('cpu', '?')}, {mach.get('cores', '?')} cores, {mach.get('memory_gib', '?')} GiB, "
           f"{mach.get('os', '?')}; backend {man.get('backend')} with {man.get('workers')} workers",
           f"- sweep: started {man.get('started')}, finished {man.get('finished', '-')}; max_steps "
-          f"{man.get('max_steps') or 'none'}", ""]
+          f"{man.get('max_steps') or 'none'}",
+          f"- report: rendered by `{rd.rendered_by or code_version()}` from the sweep's tables", ""]
     return L
 
 
@@ -479,10 +502,13 @@ SECTIONS = (_title, _summary, _header, _table3, _tables_4_6, _figures_3_11, _cas
             _headway, _energy, _stress, _differences, _provenance)
 """The report's sections, in order."""
 
+STRESS_ONLY_SECTIONS = (_title, _stress_summary, _header, _stress, _provenance)
+"""The sections of a report without recorded events (stress events only): nothing of the paper's to show."""
+
 
 def render(rd: ReportData) -> str:
     """The Markdown text of the report."""
     lines: list[str] = []
-    for section in SECTIONS:
+    for section in SECTIONS if rd.n_events else STRESS_ONLY_SECTIONS:
         lines += section(rd)
     return "\n".join(lines)

@@ -14,7 +14,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from akhcfs_sumo.report.paper import PAPER_COLLISIONS, PAPER_STATS, name_of
+from akhcfs_sumo.report.paper import PAPER_COLLISIONS, PAPER_SCENARIOS, PAPER_STATS, PAPER_TEST_EVENTS, name_of
 
 
 @dataclass(frozen=True)
@@ -158,7 +158,7 @@ def summary_lines(controllers: Sequence[str], collisions: Mapping[str, Any], sta
             runs = dict(collisions["runs"]) if cr.key == "collisions" else None
             L.append(best_here_line(cr, here[cr.key], runs, in_range if cr.key == "mean_ttc" else ""))
     compared = [c for c in PAPER_CONTROLLERS if c in controllers]
-    L += ["", "Against the paper (456 test events x 15 scenarios), among "
+    L += ["", f"Against the paper ({PAPER_TEST_EVENTS} test events x {PAPER_SCENARIOS} scenarios), among "
           + (f"its controllers that ran here ({_names(compared)}):" if compared else "its controllers:"), ""]
     if len(compared) < 2:
         what = f"only {_names(compared)} of them ran here" if compared else \
@@ -168,4 +168,36 @@ def summary_lines(controllers: Sequence[str], collisions: Mapping[str, Any], sta
         L += [paper_line(cr, here[cr.key], paper[cr.key], compared) for cr in CRITERIA if cr.key in paper]
     if "thw_error" in here:
         L.append("- The paper reports no time-headway error.")
+    return [*L, ""]
+
+
+STRESS_CRITERIA = (
+    Criterion("collisions_avoidable", "Collisions on avoidable stress events", "the stress section",
+              "fewest collisions", True, "", 0),
+    Criterion("collisions_unavoidable", "Collisions on unavoidable stress events", "the stress section",
+              "fewest collisions", True, "", 0),
+)
+"""The criteria of a stress-only report's summary (the paper has no stress events: nothing to set beside)."""
+
+
+def stress_summary_lines(controllers: Sequence[str], stress: Mapping[str, Any], n_scenarios: int) -> list[str]:
+    """The Markdown lines of a stress-only report's summary: collisions on avoidable and on unavoidable events."""
+    L = ["## Summary", ""]
+    per = stress.get("per_controller") or {}
+    ctl = [c for c in controllers if c in per]
+    if not stress.get("events") or not ctl:
+        return [*L, "No recorded events and no stress events ran: nothing to report.", ""]
+    L += [f"Stress events only: {len(stress['events'])} synthetic stress events in {n_scenarios} scenarios, none "
+          "of the paper's recorded events, so none of its tables and figures (the paper has no stress events). "
+          "An event is avoidable when full braking from the manoeuvre's onset avoids contact (the stress section "
+          "below):", ""]
+    for cr in STRESS_CRITERIA:
+        kind = cr.key.split("_", 1)[1]
+        values = {c: float(per[c][cr.key]) for c in ctl}
+        L.append(best_here_line(cr, values, {c: int(per[c][f"runs_{kind}"]) for c in ctl}))
+    for hw in stress.get("hybrid_worse", []):
+        if hw.get("checked"):
+            bases = " or ".join(name_of(b) for b in hw["bases"])
+            L.append(f"- **Runs on avoidable events where {name_of(hw['hybrid'])} collides and {bases} alone does "
+                     f"not**: {len(hw['rows'])} of {hw['pairs']} paired runs.")
     return [*L, ""]
