@@ -214,16 +214,16 @@ def data_reason(facts: ReportFacts) -> str | None:
             else ""
         text += (f" The catalogue holds {cat.n_events} events{split}; the paper's data: {PAPER_EVENTS} events "
                  f"({PAPER_TRAIN_EVENTS} train, {PAPER_TEST_EVENTS} test; {READINGS_DOC} R12).")
-    t = facts.training
-    if t is not None and t.data is not None and t.data.path != cat.path:
-        site = f", NGSIM {t.data.site}" if t.data.site else ""
-        text += f" The TD3 policy was trained on the events of another catalogue (`{t.data.path}`{site})."
     speeds = [v for v in facts.leader_mean_speeds if math.isfinite(v)]
     if speeds:
         p5, p50, p95 = np.percentile(speeds, [5, 50, 95])
         stops = sum(1 for v in facts.leader_min_speeds if math.isfinite(v) and v < 1.0)
-        text += (f" Their leaders' mean speeds: median {p50:.1f} m/s (5-95 %: {p5:.1f}-{p95:.1f}); {stops} of the "
-                 f"{len(speeds)} leaders slow below 1 m/s.")
+        text += (f" The leaders of the {len(speeds)} events here: mean speed median {p50:.1f} m/s (5-95 %: "
+                 f"{p5:.1f}-{p95:.1f}); {stops} of them slow below 1 m/s.")
+    t = facts.training
+    if t is not None and t.data is not None and t.data.path != cat.path:
+        site = f", NGSIM {t.data.site}" if t.data.site else ""
+        text += f" The TD3 policy was trained on the events of another catalogue (`{t.data.path}`{site})."
     return text
 
 
