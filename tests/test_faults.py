@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -44,6 +45,7 @@ def test_sumo_gui_binary_missing(monkeypatch):
 @pytest.mark.parametrize("batch", [1, 8])
 def test_sumo_failure_mid_run_keeps_finished_runs_and_resumes(monkeypatch, capsys, tmp_path, batch):
     """Alone (SUMO fails in the second run) and batched (SUMO fails once some runs have ended)."""
+    import akhcfs_sumo.sim.batch as batch_module
     from akhcfs_sumo.sim.batch import _Roads
     from akhcfs_sumo.sim.cosim import SumoPlatoon
 
@@ -63,8 +65,30 @@ def test_sumo_failure_mid_run_keeps_finished_runs_and_resumes(monkeypatch, capsy
             raise SumoError("SUMO failed in a batch step: injected fault")
         return real_advance(self)
 
+    class FailingStepper:
+        """The C++ fast step of the batch, failing as :func:`failing_advance` does (its errors are SumoErrors)."""
+
+        def __init__(self, real: Any) -> None:
+            self.real = real
+
+        def __getattr__(self, name: str) -> Any:
+            return getattr(self.real, name)
+
+        def step(self, *args: Any) -> Any:
+            calls["n"] += 1
+            if calls["n"] > 350:
+                raise SumoError("SUMO failed in a batch step (C++ fast step): injected fault")
+            return self.real.step(*args)
+
+    real_open = batch_module.open_stepper
+
+    def failing_open(ls: Any) -> Any:
+        real = real_open(ls)
+        return None if real is None else FailingStepper(real)
+
     monkeypatch.setattr(SumoPlatoon, "step", failing_step)
     monkeypatch.setattr(_Roads, "advance", failing_advance)
+    monkeypatch.setattr(batch_module, "open_stepper", failing_open)  # the fault in either batch path
     args = ["experiment", "--scenario", "HAAA", "--events", "3", "--out", str(out), "--no-progress",
             "--batch", str(batch)]
     code = main(args)
@@ -75,6 +99,7 @@ def test_sumo_failure_mid_run_keeps_finished_runs_and_resumes(monkeypatch, capsy
     assert len(records) >= 1 and all(json.loads(p.read_text())["rows"] for p in records)
     monkeypatch.setattr(SumoPlatoon, "step", real_step)
     monkeypatch.setattr(_Roads, "advance", real_advance)
+    monkeypatch.setattr(batch_module, "open_stepper", real_open)
     assert main(args) == 0
     assert json.loads((out / "run.json").read_text())["n_resumed"] == len(records)
     assert len(pd.read_csv(out / "results.csv")) == 3 * 4

@@ -4,9 +4,11 @@ A new user's first AK-HCFS run compiles the kernels it calls before its first de
 numba's on-disk cache. :func:`bench_first_use` runs the same command twice in child processes, first with an
 empty cache folder (``NUMBA_CACHE_DIR`` pointed at a new temporary folder: nothing compiled before is seen), then
 again with the cache the first run wrote, and records each one's wall time and peak resident memory (the child's
-``wait4`` resource usage: the largest resident set of the process and of every process it waited for, the sweep's
-pool workers included, as GNU ``time -v`` reports it) and, on Linux, the largest sum of the resident sets of the
-process tree at once (sampled from ``/proc`` every 0.2 s): what two workers compiling together need.
+resource usage: the largest resident set of the process and of every process it waited for, the sweep's pool
+workers included, as GNU ``time -v`` reports it; read by a small launcher process, since Linux counts into a
+process's peak the memory of the process it was forked from until it executes the command) and, on Linux, the
+largest sum of the resident sets of the process tree at once (sampled from ``/proc`` every 0.2 s): what two
+workers compiling together need.
 """
 
 from __future__ import annotations
@@ -30,6 +32,16 @@ COMMANDS: dict[str, list[str]] = {
                         "--events", "1", "--workers", "2"],
 }
 """the measured commands (``akhcfs ...``): one AK-HCFS experiment, and a sweep whose two workers start cold"""
+
+
+LAUNCHER = """\
+import resource, subprocess, sys
+code = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL).returncode
+print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)  # kB: the command and what it waited for
+sys.exit(code)
+"""
+"""runs the measured command (``sys.argv[1:]``) and prints its peak resident memory: forked from this small
+process, the command's peak holds none of the benchmark process's memory"""
 
 
 def tree_rss_mb(root: int) -> float | None:
@@ -60,7 +72,8 @@ def tree_rss_mb(root: int) -> float | None:
 def timed_child(argv: list[str], env: dict[str, str]) -> dict[str, Any]:
     """Run ``argv`` to its end: wall time [s], peak resident memory of its largest process and of its tree [MB]."""
     t0 = time.perf_counter()
-    proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen([sys.executable, "-c", LAUNCHER, *argv], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
     peak: list[float] = [0.0]
     done = threading.Event()
 
@@ -72,18 +85,16 @@ def timed_child(argv: list[str], env: dict[str, str]) -> dict[str, Any]:
 
     sampler = threading.Thread(target=sample, daemon=True)
     sampler.start()
-    _, status, usage = os.wait4(proc.pid, 0)
+    out, err_bytes = proc.communicate()
     wall = time.perf_counter() - t0
     done.set()
     sampler.join()
-    err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
-    if proc.stderr:
-        proc.stderr.close()
-    proc.returncode = os.waitstatus_to_exitcode(status)
+    err = err_bytes.decode(errors="replace")
+    max_rss_kb = int(out.decode().strip() or 0)
     if proc.returncode != 0:
         tail = err.strip().splitlines()[-1] if err.strip() else "no message"
         raise UserError(f"first-use benchmark: `{' '.join(argv[2:])}` exited with {proc.returncode}: {tail}")
-    return {"wall_s": round(wall, 2), "peak_rss_mb": round(usage.ru_maxrss / 1024.0, 1),  # ru_maxrss: kB
+    return {"wall_s": round(wall, 2), "peak_rss_mb": round(max_rss_kb / 1024.0, 1),
             "peak_tree_rss_mb": round(peak[0], 1) if Path("/proc").is_dir() else None}
 
 
