@@ -272,7 +272,7 @@ def test_td_target_bootstraps_unless_terminated() -> None:
     rows = torch.from_numpy(agent.buffer.data[:2].copy()).view(1, 2, -1)
     with torch.no_grad():
         y = agent._td_targets(rows, torch.zeros(1, 2, 1))[0, :, 0]
-        pi2 = networks._forward(agent._aw_t, agent._ab_t, agent._a_act, True, torch.from_numpy(s2[None]))
+        pi2 = networks._forward(agent._aw_t, agent._ab_t, "tanh", True, torch.from_numpy(s2[None]))
     q2 = agent.critic_torch(s2[None], agent.scale_action(pi2.numpy()), target=True)[:, 0, 0]
     assert y[0].item() == pytest.approx(1.5 + 0.9 * min(q2[0].item(), q2[1].item()), abs=1e-5)
     assert y[1].item() == pytest.approx(1.5, abs=1e-7)
@@ -306,20 +306,29 @@ def test_maybe_update_schedule() -> None:
     assert agent.critic_updates == 15
 
 
+def autograd_mlp(ws: list[torch.Tensor], bs: list[torch.Tensor], activation: str, out_tanh: bool,
+                 x: torch.Tensor) -> torch.Tensor:
+    """The agent's MLP written with differentiable torch ops (the reference of the hand-written passes)."""
+    act = {"tanh": torch.tanh, "relu": torch.relu}[activation]
+    for i, (w, b) in enumerate(zip(ws, bs, strict=True)):
+        x = torch.baddbmm(b, x, w) if w.dim() == 3 else torch.addmm(b, x, w)
+        x = act(x) if i < len(ws) - 1 else (torch.tanh(x) if out_tanh else x)
+    return x
+
+
 @pytest.mark.parametrize("activation", ["tanh", "relu"])
 def test_hand_written_gradients_equal_autograd(activation: str) -> None:
     agent = make_agent(small_cfg(actor_activation=activation, critic_activation=activation, start_steps=0))
     train_on_env(line_env(), agent, 60)
     rows = agent.buffer.sample(np.random.default_rng(0), 1, 16)[0]
     y = torch.randn(16, 1)
-    act = networks._TORCH_ACT[activation]
     # critic: autograd on a copy
     cp = agent.critic.clone().requires_grad_(True)
     ws, bs = agent._c_layout.views(cp)
     x = rows[:, agent.buffer.sl_obs_act].unsqueeze(0).expand(2, -1, -1)
-    loss = (networks._forward(ws, bs, act, False, x) - y).square().sum() / 16
+    loss = (autograd_mlp(ws, bs, activation, False, x) - y).square().sum() / 16
     (g_ref,) = torch.autograd.grad(loss, cp)
-    agent._critic_step(rows, y)
+    agent._critic_step(x, y)
     torch.testing.assert_close(agent._critic_grad, g_ref, rtol=1e-5, atol=1e-7)
     # actor: autograd through the (now updated) first critic head
     cp = agent.critic.clone().requires_grad_(True)
@@ -327,8 +336,8 @@ def test_hand_written_gradients_equal_autograd(activation: str) -> None:
     ap = agent.actor.clone().requires_grad_(True)
     aw, ab = agent._a_layout.views(ap)
     obs = rows[:, agent.buffer.sl_obs]
-    pi = networks._forward(aw, ab, act, True, obs)
-    q1 = networks._forward([w[0] for w in ws], [b[0] for b in bs], act, False, torch.cat((obs, pi), 1))
+    pi = autograd_mlp(aw, ab, activation, True, obs)
+    q1 = autograd_mlp([w[0] for w in ws], [b[0] for b in bs], activation, False, torch.cat((obs, pi), 1))
     (g_ref,) = torch.autograd.grad(-q1.mean(), ap)
     agent._actor_step(rows)
     torch.testing.assert_close(agent._actor_grad, g_ref, rtol=1e-5, atol=1e-7)

@@ -146,7 +146,8 @@ def test_td3agent_and_sb3_make_the_same_updates(policy_delay, monkeypatch):
     ot, at = torch.from_numpy(o), torch.from_numpy(ours.normalize_action(a_env).astype(np.float32))
     with torch.no_grad():
         torch.testing.assert_close(sb3.actor_torch(o), ours.actor_torch(o))
-        torch.testing.assert_close(m.actor_target(ot), _forward(ours._aw_t, ours._ab_t, ours._a_act, True, ot))
+        target_actor = _forward(ours._aw_t, ours._ab_t, ours.cfg.actor_activation, True, ot)
+        torch.testing.assert_close(m.actor_target(ot), target_actor)
         for target, critic in ((False, m.critic), (True, m.critic_target)):
             torch.testing.assert_close(torch.stack(critic(ot, at)), ours.critic_torch(o, a_env, target=target))
 

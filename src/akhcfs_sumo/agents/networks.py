@@ -19,25 +19,24 @@ from akhcfs_sumo.policy import ActorNet, act, actor_net
 
 Activation = Literal["tanh", "relu"]
 
-_TORCH_ACT: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {"tanh": torch.tanh, "relu": torch.relu}
+_THRESHOLD_BACKWARD = torch.ops.aten.threshold_backward.default
+_TANH_BACKWARD = torch.ops.aten.tanh_backward.default
 
 
 def _relu_backward(grad: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
     """dL/dz from dL/dh for h = relu(z), given h."""
-    dz: torch.Tensor = torch.ops.aten.threshold_backward.default(grad, out, 0.0)
+    dz: torch.Tensor = _THRESHOLD_BACKWARD(grad, out, 0.0)
     return dz
 
 
 def _tanh_backward(grad: torch.Tensor, out: torch.Tensor) -> torch.Tensor:
     """dL/dz from dL/dh for h = tanh(z), given h."""
-    dz: torch.Tensor = torch.ops.aten.tanh_backward.default(grad, out)
+    dz: torch.Tensor = _TANH_BACKWARD(grad, out)
     return dz
 
 
 _TORCH_ACT_BWD: dict[str, Callable[[torch.Tensor, torch.Tensor], torch.Tensor]] = {
     "tanh": _tanh_backward, "relu": _relu_backward}
-
-
 
 
 class _Layout:
@@ -81,49 +80,75 @@ class _Layout:
         return flat
 
 
-def _forward(ws: Sequence[torch.Tensor], bs: Sequence[torch.Tensor], act: Callable[[torch.Tensor], torch.Tensor],
-             out_tanh: bool, x: torch.Tensor, cache: list[torch.Tensor] | None = None) -> torch.Tensor:
-    """MLP forward; with ``cache``, appends every layer input and finally the output (for the backward)."""
-    n = len(ws)
-    for i in range(n):
-        if cache is not None:
-            cache.append(x)
-        w = ws[i]
-        x = torch.baddbmm(bs[i], x, w) if w.dim() == 3 else torch.addmm(bs[i], x, w)
-        if i < n - 1:
-            x = act(x)
-        elif out_tanh:
-            x = torch.tanh(x)
-    if cache is not None:
-        cache.append(x)
-    return x
+class _Pass:
+    """An MLP's forward pass and its hand-written backward at one input shape, in buffers allocated once.
 
-
-def _backward(ws: Sequence[torch.Tensor], act_bwd: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
-              out_tanh: bool, cache: list[torch.Tensor], grad_out: torch.Tensor,
-              gws: Sequence[torch.Tensor] | None = None, gbs: Sequence[torch.Tensor] | None = None,
-              need_input_grad: bool = False) -> torch.Tensor | None:
-    """Hand-written backward of :func:`_forward` (autograd's result, without the autograd engine's cost).
-
-    Writes dL/dW and dL/db into ``gws`` / ``gbs`` when given; returns dL/dinput if ``need_input_grad``.
+    Layer i computes ``act(x @ W_i + b_i)`` (``addmm``; ``baddbmm`` on ``(heads, batch, in)`` for stacked
+    heads), the hidden activation on every layer but the last, ``tanh`` or nothing there (``out_tanh``). Each
+    layer writes into its own buffer, the activation applied in place: the kernels of the functional ops
+    (``torch.addmm`` then ``torch.tanh``), hence their bits, without allocating per layer and call. The buffers
+    are the backward's cache; what :meth:`forward` and :meth:`backward` return lives in them and is valid until
+    the pass runs again. The transposed views of the weights follow every in-place update of the parameters.
     """
-    n = len(ws)
-    d = _tanh_backward(grad_out, cache[n]) if out_tanh else grad_out
-    for i in range(n - 1, -1, -1):
-        if i < n - 1:
-            d = act_bwd(d, cache[i + 1])
-        w = ws[i]
-        stacked = w.dim() == 3
-        if gws is not None and gbs is not None:
-            if stacked:
-                torch.bmm(cache[i].mT, d, out=gws[i])
-                torch.sum(d, dim=1, keepdim=True, out=gbs[i])
-            else:
-                torch.mm(cache[i].mT, d, out=gws[i])
-                torch.sum(d, dim=0, out=gbs[i])
-        if i > 0 or need_input_grad:
-            d = torch.bmm(d, w.mT) if stacked else torch.mm(d, w.mT)
-    return d if need_input_grad else None
+
+    def __init__(self, ws: Sequence[torch.Tensor], bs: Sequence[torch.Tensor], activation: str, out_tanh: bool,
+                 lead: tuple[int, ...]) -> None:
+        """A pass of the layers ``ws`` / ``bs`` (views) on inputs of shape ``(*lead, in)``."""
+        self.ws, self.bs, self.out_tanh = tuple(ws), tuple(bs), out_tanh
+        self.stacked = self.ws[0].dim() == 3
+        self._mm = torch.baddbmm if self.stacked else torch.addmm
+        self._bmm = torch.bmm if self.stacked else torch.mm
+        self._act_bwd = _TORCH_ACT_BWD[activation]
+        self._w_t = tuple(w.mT for w in self.ws)
+        self.outs = tuple(torch.empty(*lead, w.shape[-1]) for w in self.ws)
+        """every layer's output, after its activation"""
+        self._outs_t = tuple(h.mT for h in self.outs)
+        self._grads_in = tuple(torch.empty(*lead, w.shape[-2]) for w in self.ws)  # dL/d(input) of each layer
+        last = len(self.ws) - 1
+        acts = [getattr(h, f"{activation}_") if i < last else (h.tanh_ if out_tanh else None)
+                for i, h in enumerate(self.outs)]
+        self._layers = tuple(zip(self.bs, self.ws, self.outs, acts, strict=True))
+        self._x: torch.Tensor | None = None
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """The output for input ``x`` (kept for :meth:`backward`), in this pass's last buffer."""
+        self._x = x
+        mm = self._mm
+        for b, w, h, activate in self._layers:
+            mm(b, x, w, out=h)
+            if activate is not None:
+                activate()
+            x = h
+        return x
+
+    def backward(self, grad_out: torch.Tensor, gws: Sequence[torch.Tensor] | None = None,
+                 gbs: Sequence[torch.Tensor] | None = None, need_input_grad: bool = False) -> torch.Tensor | None:
+        """Backward of the last :meth:`forward` (autograd's result, without the autograd engine's cost).
+
+        Writes dL/dW and dL/db into ``gws`` / ``gbs`` when given; returns dL/dinput if ``need_input_grad``.
+        """
+        x, outs, bmm = self._x, self.outs, self._bmm
+        assert x is not None, "backward before forward"
+        n = len(self.ws)
+        d = _tanh_backward(grad_out, outs[n - 1]) if self.out_tanh else grad_out
+        for i in range(n - 1, -1, -1):
+            if i < n - 1:
+                d = self._act_bwd(d, outs[i])
+            if gws is not None and gbs is not None:
+                bmm(x.mT if i == 0 else self._outs_t[i - 1], d, out=gws[i])
+                if self.stacked:
+                    torch.sum(d, dim=1, keepdim=True, out=gbs[i])
+                else:
+                    torch.sum(d, dim=0, out=gbs[i])
+            if i > 0 or need_input_grad:
+                d = bmm(d, self._w_t[i], out=self._grads_in[i])
+        return d if need_input_grad else None
+
+
+def _forward(ws: Sequence[torch.Tensor], bs: Sequence[torch.Tensor], activation: str, out_tanh: bool,
+             x: torch.Tensor) -> torch.Tensor:
+    """The output of the MLP ``ws`` / ``bs`` for ``x``, in a tensor of its own (a fresh :class:`_Pass`)."""
+    return _Pass(ws, bs, activation, out_tanh, tuple(x.shape[:-1])).forward(x)
 
 
 class _Adam:

@@ -35,11 +35,14 @@ import numpy as np
 import torch
 
 from akhcfs_sumo.agents.checkpoint import _check_match, _digest, _one_line, _read_checkpoint
-from akhcfs_sumo.agents.networks import _TORCH_ACT, _TORCH_ACT_BWD, NumpyActor, _Adam, _backward, _forward, _Layout
+from akhcfs_sumo.agents.networks import NumpyActor, _Adam, _forward, _Layout, _Pass
 from akhcfs_sumo.agents.replay import ReplayBuffer
 from akhcfs_sumo.agents.td3_config import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, TD3Config
 from akhcfs_sumo.errors import CheckpointError, ConfigError
 from akhcfs_sumo.policy import ActorNet, act, actor_net
+
+PASSES_KEPT = 8
+"""training passes (buffers per network and input size) an agent keeps"""
 
 
 def configure_torch(threads: int | None = 1, flush_denormal: bool | None = True) -> int:
@@ -114,10 +117,13 @@ class TD3Agent:
         self._cgw, self._cgb = self._c_layout.views(self._critic_grad)
         self._q1w = [w[0] for w in self._cw]  # first critic head as a plain MLP (actor loss)
         self._q1b = [b[0] for b in self._cb]
-        self._a_act = _TORCH_ACT[cfg_.actor_activation]
-        self._c_act = _TORCH_ACT[cfg_.critic_activation]
-        self._a_act_bwd = _TORCH_ACT_BWD[cfg_.actor_activation]
-        self._c_act_bwd = _TORCH_ACT_BWD[cfg_.critic_activation]
+        a_act, c_act = cfg_.actor_activation, cfg_.critic_activation
+        self._nets: dict[str, tuple[list[torch.Tensor], list[torch.Tensor], str, bool]] = {
+            "actor": (self._aw, self._ab, a_act, True), "actor_target": (self._aw_t, self._ab_t, a_act, True),
+            "critic": (self._cw, self._cb, c_act, False), "critic_target": (self._cw_t, self._cb_t, c_act, False),
+            "q1": (self._q1w, self._q1b, c_act, False)}
+        """each network's layers, hidden activation and output tanh, by name (see :meth:`_pass`)"""
+        self._passes: dict[tuple[str, int], _Pass] = {}
         self.actor_opt = _Adam(self.actor, self._actor_grad, cfg_.actor_lr)
         self.critic_opt = _Adam(self.critic, self._critic_grad, cfg_.critic_lr)
         self.buffer = ReplayBuffer(self.obs_dim, self.act_dim, cfg_.buffer_size)
@@ -209,17 +215,34 @@ class TD3Agent:
         noise = torch.randn((n_steps, cfg.batch_size, self.act_dim), generator=self._gen)
         noise.mul_(cfg.target_noise).clamp_(-cfg.noise_clip, cfg.noise_clip)
         with torch.no_grad():
+            batches = rows.unbind(0)
+            critic_in = rows[:, :, self.buffer.sl_obs_act].unsqueeze(1).expand(-1, 2, -1, -1).unbind(0)
             i = 0
             while i < n_steps:
                 # the critic steps up to the next actor/target update all use the same target networks:
                 # their TD targets are computed in one batched forward
                 seg = min(cfg.policy_delay - self.critic_updates % cfg.policy_delay, n_steps - i)
-                y = self._td_targets(rows[i:i + seg], noise[i:i + seg])
+                y = self._td_targets(rows[i:i + seg], noise[i:i + seg]).unbind(0)
                 for j in range(seg):
-                    self._critic_step(rows[i + j], y[j])
+                    self._critic_step(critic_in[i + j], y[j])
                 i += seg
                 if self.critic_updates % cfg.policy_delay == 0:
-                    self._actor_step(rows[i - 1])
+                    self._actor_step(batches[i - 1])
+
+    def _pass(self, net: str, rows: int) -> _Pass:
+        """The training pass of network ``net`` (a key of ``_nets``) on ``rows`` inputs, built at its first use.
+
+        At most :data:`PASSES_KEPT` are kept (the oldest goes first): the sizes of the TD-target passes follow the
+        segments between target updates, of which a large ``policy_delay`` makes many.
+        """
+        p = self._passes.get((net, rows))
+        if p is None:
+            ws, bs, activation, out_tanh = self._nets[net]
+            lead = (ws[0].shape[0], rows) if ws[0].dim() == 3 else (rows,)
+            if len(self._passes) >= PASSES_KEPT:
+                del self._passes[next(iter(self._passes))]
+            p = self._passes[(net, rows)] = _Pass(ws, bs, activation, out_tanh, lead)
+        return p
 
     def _td_targets(self, rows: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
         """``r + gamma (1 - terminated) min_i Q'_i(s', clip(pi'(s') + eps))`` for ``(k, batch, width)`` rows.
@@ -229,22 +252,23 @@ class TD3Agent:
         buf, cfg = self.buffer, self.cfg
         k, b = rows.shape[0], rows.shape[1]
         next_obs = rows[:, :, buf.sl_next_obs].reshape(k * b, self.obs_dim)
-        a2 = _forward(self._aw_t, self._ab_t, self._a_act, True, next_obs)
+        a2 = self._pass("actor_target", k * b).forward(next_obs)
         a2 = a2.add_(noise.reshape(k * b, self.act_dim)).clamp_(-1.0, 1.0)
         x = torch.cat((next_obs, a2), dim=1).unsqueeze(0).expand(2, -1, -1)
-        q = _forward(self._cw_t, self._cb_t, self._c_act, False, x)
+        q = self._pass("critic_target", k * b).forward(x)
         q_min = torch.minimum(q[0], q[1]).view(k, b, 1)
         not_done = rows[:, :, buf.col_done:buf.col_done + 1].neg().add_(1.0).mul_(cfg.gamma)
         return torch.addcmul(rows[:, :, buf.col_rew:buf.col_rew + 1], not_done, q_min)
 
-    def _critic_step(self, rows: torch.Tensor, y: torch.Tensor) -> None:
-        """One Adam step on ``sum_i mean_batch (Q_i(s, a) - y)^2`` (both critics, gradients by hand)."""
-        b = rows.shape[0]
-        x = rows[:, self.buffer.sl_obs_act].unsqueeze(0).expand(2, -1, -1)
-        cache: list[torch.Tensor] = []
-        q = _forward(self._cw, self._cb, self._c_act, False, x, cache)
-        td = q - y
-        _backward(self._cw, self._c_act_bwd, False, cache, td * (2.0 / b), self._cgw, self._cgb)
+    def _critic_step(self, x: torch.Tensor, y: torch.Tensor) -> None:
+        """One Adam step on ``sum_i mean_batch (Q_i(s, a) - y)^2`` (both critics, gradients by hand).
+
+        ``x``: the batch's ``(s, a)`` for both heads, ``(2, batch, obs_dim + act_dim)``; ``y``: its TD targets.
+        """
+        b = x.shape[1]
+        critic = self._pass("critic", b)
+        td = critic.forward(x) - y
+        critic.backward(td * (2.0 / b), self._cgw, self._cgb)
         self.critic_opt.step()
         self.critic_updates += 1
         self._last_td = td
@@ -253,17 +277,15 @@ class TD3Agent:
         """One Adam step on ``-mean Q1(s, pi(s))`` (gradients by hand), then Polyak averaging of all targets."""
         obs = rows[:, self.buffer.sl_obs]
         b = obs.shape[0]
-        cache_a: list[torch.Tensor] = []
-        pi = _forward(self._aw, self._ab, self._a_act, True, obs, cache_a)
-        cache_q: list[torch.Tensor] = []
-        q1 = _forward(self._q1w, self._q1b, self._c_act, False, torch.cat((obs, pi), dim=1), cache_q)
+        actor, q1_pass = self._pass("actor", b), self._pass("q1", b)
+        pi = actor.forward(obs)
+        q1 = q1_pass.forward(torch.cat((obs, pi), dim=1))
         dq = self._dq1 if b == self._dq1.shape[0] else torch.full((b, 1), -1.0 / b)
-        dx = _backward(self._q1w, self._c_act_bwd, False, cache_q, dq, need_input_grad=True)
+        dx = q1_pass.backward(dq, need_input_grad=True)
         assert dx is not None
-        _backward(self._aw, self._a_act_bwd, True, cache_a, dx[:, self.obs_dim:], self._agw, self._agb)
+        actor.backward(dx[:, self.obs_dim:], self._agw, self._agb)
         self.actor_opt.step()
-        self.actor_target.lerp_(self.actor, self.cfg.tau)
-        self.critic_target.lerp_(self.critic, self.cfg.tau)
+        torch._foreach_lerp_([self.actor_target, self.critic_target], [self.actor, self.critic], self.cfg.tau)
         self.actor_updates += 1
         self._last_q1 = q1
 
@@ -287,7 +309,7 @@ class TD3Agent:
         """The actor's normalised output computed by torch, ``(batch, act_dim)`` (reference for numpy)."""
         x = torch.as_tensor(np.asarray(obs, dtype=np.float32)).reshape(-1, self.obs_dim)
         with torch.no_grad():
-            return _forward(self._aw, self._ab, self._a_act, True, x)
+            return _forward(self._aw, self._ab, self.cfg.actor_activation, True, x)
 
     def critic_torch(self, obs: np.ndarray, act: np.ndarray, target: bool = False) -> torch.Tensor:
         """Both critics' Q(obs, act) for env-unit actions, shape ``(2, batch, 1)`` (online or target nets)."""
@@ -295,7 +317,8 @@ class TD3Agent:
         a = torch.as_tensor(self.normalize_action(act).astype(np.float32)).reshape(-1, self.act_dim)
         ws, bs = (self._cw_t, self._cb_t) if target else (self._cw, self._cb)
         with torch.no_grad():
-            return _forward(ws, bs, self._c_act, False, torch.cat((o, a), 1).unsqueeze(0).expand(2, -1, -1))
+            return _forward(ws, bs, self.cfg.critic_activation, False,
+                            torch.cat((o, a), 1).unsqueeze(0).expand(2, -1, -1))
 
     # ------------------------------------------------------------------------------------------ checkpoints
 
