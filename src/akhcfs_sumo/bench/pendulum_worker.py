@@ -17,11 +17,19 @@ import torch
 
 import akhcfs_sumo.envs  # noqa: F401 (registers akhcfs/CarFollowing-v0 with gymnasium)
 from akhcfs_sumo.agents import TD3Agent, TD3Config, configure_torch, train_on_env
+from akhcfs_sumo.jit import warm_up
 
 
-def single_thread() -> None:
-    """One torch thread (every measurement runs single-threaded)."""
+def setup_process() -> None:
+    """The one-time set-up of a measurement's process, before anything is timed: one torch thread, numba's target.
+
+    Every measurement runs single-threaded. The first compiled call of a process loads numba's target registries
+    (:func:`akhcfs_sumo.jit.warm_up`, ~0.6 s): this package's TD3 makes it at its first action from the actor
+    (after the random warm-up), so it landed in the timed training; the sweep workers do it in their initializer
+    for the same reason. Stable-Baselines3's worker does the same set-up, which it does not need.
+    """
     torch.set_num_threads(1)
+    warm_up()
 
 
 def _boxes(env: gym.Env[Any, Any]) -> tuple[gym.spaces.Box, gym.spaces.Box]:
@@ -31,7 +39,7 @@ def _boxes(env: gym.Env[Any, Any]) -> tuple[gym.spaces.Box, gym.spaces.Box]:
 
 def worker_learn(cfg_dict: dict[str, Any], steps: int, eval_every: int, eval_episodes: int) -> dict[str, Any]:
     """One seeded learning run; returns the evaluation curve and timings."""
-    single_thread()
+    setup_process()
     cfg = TD3Config.from_dict(cfg_dict)
     env = gym.make("Pendulum-v1")
     eval_env = gym.make("Pendulum-v1")
@@ -54,7 +62,7 @@ def make_env(env_id: str) -> gym.Env[Any, Any]:
 
 def worker_speed_ours(cfg_dict: dict[str, Any], steps: int, env_id: str = "Pendulum-v1") -> dict[str, Any]:
     """Env steps per second of this package's TD3 (updates included, no evaluation)."""
-    single_thread()
+    setup_process()
     cfg = TD3Config.from_dict(cfg_dict)
     env = make_env(env_id)
     space, obs = _boxes(env)

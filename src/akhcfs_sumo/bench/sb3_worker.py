@@ -17,13 +17,13 @@ from stable_baselines3 import TD3
 from stable_baselines3.common.noise import NormalActionNoise
 
 from akhcfs_sumo.agents import TD3Config
-from akhcfs_sumo.bench.pendulum_worker import make_env, run_worker, single_thread
+from akhcfs_sumo.bench.pendulum_worker import make_env, run_worker, setup_process
 
 
 def worker_speed_sb3(cfg_dict: dict[str, Any], steps: int, flush_denormal: bool,
                      env_id: str = "Pendulum-v1") -> dict[str, Any]:
     """Env steps per second of Stable-Baselines3's TD3 with the same hyperparameters, one thread."""
-    single_thread()
+    setup_process()
     torch.set_flush_denormal(flush_denormal)
     cfg = TD3Config.from_dict(cfg_dict)
     if cfg.actor_activation != cfg.critic_activation or cfg.actor_lr != cfg.critic_lr:
