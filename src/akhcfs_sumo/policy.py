@@ -36,7 +36,7 @@ import numpy as np
 
 from akhcfs_sumo.errors import CheckpointError
 from akhcfs_sumo.io import atomic_write_bytes
-from akhcfs_sumo.jit import build_twin, compiled, depends_on, formula, twin_factory
+from akhcfs_sumo.jit import Kernel, build_twin, compiled, depends_on, formula, twin_factory
 from akhcfs_sumo.libm_tanh import libm_tanh, matches_libm
 from akhcfs_sumo.mdp import OBS_SCALE
 
@@ -234,13 +234,18 @@ def actor_batch(obs: Any, net: ActorNet, work: Any, out: Any) -> None:
             out[r, j] = work[2, j]
 
 
-def act(net: ActorNet, obs: Any, work: np.ndarray | None = None) -> np.ndarray:
-    """The actor's action(s) for observations of shape ``(n_in,)`` or ``(batch, n_in)`` (compiled)."""
+def act(net: ActorNet, obs: Any, work: np.ndarray | None = None, kernel: Kernel | None = None) -> np.ndarray:
+    """The actor's action(s) for observations of shape ``(n_in,)`` or ``(batch, n_in)`` (compiled).
+
+    ``work``: a workspace of :func:`actor_workspace` to reuse. ``kernel``: a :class:`~akhcfs_sumo.jit.Kernel` of
+    :func:`actor_batch`, for a caller that acts at every step with networks of one shape (the learner): it skips
+    numba's resolution of the argument types at every call.
+    """
     x = np.asarray(obs, dtype=np.float64)
     w = actor_workspace(net) if work is None else work
     rows = np.ascontiguousarray(x.reshape(-1, int(net.dims[0])))
     out = np.empty((rows.shape[0], int(net.dims[-1])))
-    compiled(actor_batch)(rows, net, w, out)
+    (compiled(actor_batch) if kernel is None else kernel)(rows, net, w, out)
     return out[0] if x.ndim == 1 else out
 
 

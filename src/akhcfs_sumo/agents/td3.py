@@ -39,7 +39,8 @@ from akhcfs_sumo.agents.networks import NumpyActor, _Adam, _forward, _Layout, _P
 from akhcfs_sumo.agents.replay import ReplayBuffer
 from akhcfs_sumo.agents.td3_config import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, TD3Config
 from akhcfs_sumo.errors import CheckpointError, ConfigError
-from akhcfs_sumo.policy import ActorNet, act, actor_net
+from akhcfs_sumo.jit import Kernel
+from akhcfs_sumo.policy import ActorNet, act, actor_batch, actor_net, actor_workspace
 
 PASSES_KEPT = 8
 """training passes (buffers per network and input size) an agent keeps"""
@@ -61,6 +62,11 @@ def configure_torch(threads: int | None = 1, flush_denormal: bool | None = True)
     if flush_denormal is not None:
         torch.set_flush_denormal(bool(flush_denormal))
     return previous
+
+
+def _clip_unit(x: np.ndarray) -> np.ndarray:
+    """``np.clip(x, -1, 1)`` in place: the same values (the max, then the min; NaN stays), a third of its call cost."""
+    return np.minimum(np.maximum(x, -1.0, out=x), 1.0, out=x)
 
 
 class TD3Agent:
@@ -140,6 +146,8 @@ class TD3Agent:
         self._np_b = tuple(b.numpy() for b in self._ab)
         self._net: ActorNet | None = None  # the packed actor, rebuilt when actor_updates moves (see _actor)
         self._net_key = -1
+        self._act_work = actor_workspace(actor_net(self._np_w, self._np_b, cfg_.actor_activation))
+        self._act_kernel = Kernel(actor_batch)
         self._last_td: torch.Tensor | None = None
         self._last_q1: torch.Tensor | None = None
 
@@ -158,8 +166,7 @@ class TD3Agent:
         else:
             a = self._actor(obs)
             if explore and self.cfg.act_noise > 0.0:
-                a = a + self._rng_act.normal(0.0, self.cfg.act_noise, size=a.shape)
-                np.clip(a, -1.0, 1.0, out=a)
+                a = _clip_unit(a + self._rng_act.normal(0.0, self.cfg.act_noise, size=a.shape))
         return (self._center + self._half * a).astype(np.float32)
 
     def _actor(self, obs: np.ndarray) -> np.ndarray:
@@ -170,11 +177,11 @@ class TD3Agent:
         if self._net_key != self.actor_updates or self._net is None:
             self._net = actor_net(self._np_w, self._np_b, self.cfg.actor_activation)
             self._net_key = self.actor_updates
-        return act(self._net, obs)
+        return act(self._net, obs, self._act_work, self._act_kernel)
 
     def normalize_action(self, act: np.ndarray) -> np.ndarray:
         """Env-unit action -> [-1, 1] (clipped)."""
-        return np.clip((np.asarray(act, dtype=np.float64) - self._center) / self._half, -1.0, 1.0)
+        return _clip_unit((np.asarray(act, dtype=np.float64) - self._center) / self._half)
 
     def scale_action(self, act_norm: np.ndarray) -> np.ndarray:
         """[-1, 1] action -> env units."""
