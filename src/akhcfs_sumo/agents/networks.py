@@ -165,10 +165,11 @@ class _Adam:
         self.exp_avg = torch.zeros_like(param)
         self.exp_avg_sq = torch.zeros_like(param)
         self.step_count = torch.zeros((), dtype=torch.float32)
+        self._one = torch.ones((), dtype=torch.float32)  # a 0-dim tensor: no Python number wrapped at every step
 
     def step(self) -> None:
         """One Adam update of ``param`` from ``grad``."""
-        self.step_count.add_(1.0)
+        self.step_count.add_(self._one)
         if _HAS_FUSED_ADAM:
             torch._fused_adam_([self.param], [self.grad], [self.exp_avg], [self.exp_avg_sq], [], [self.step_count],
                                lr=self.lr, beta1=self.beta1, beta2=self.beta2, weight_decay=0.0, eps=self.eps,

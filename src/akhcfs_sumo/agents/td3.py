@@ -134,6 +134,10 @@ class TD3Agent:
         self.critic_opt = _Adam(self.critic, self._critic_grad, cfg_.critic_lr)
         self.buffer = ReplayBuffer(self.obs_dim, self.act_dim, cfg_.buffer_size)
         self._dq1 = torch.full((cfg_.batch_size, 1), -1.0 / cfg_.batch_size)
+        # the hot loop's scalars as 0-dim float32 tensors: the values a Python number is rounded to there, without
+        # wrapping one in a tensor at every op
+        self._td_scale = torch.tensor(2.0 / cfg_.batch_size)
+        self._one, self._gamma = torch.tensor(1.0), torch.tensor(cfg_.gamma)
 
         self.env_steps = 0
         """transitions observed so far"""
@@ -256,7 +260,7 @@ class TD3Agent:
 
         ``noise`` ``(k, batch, act_dim)`` is the already clipped smoothing noise eps. Returns ``(k, batch, 1)``.
         """
-        buf, cfg = self.buffer, self.cfg
+        buf = self.buffer
         k, b = rows.shape[0], rows.shape[1]
         next_obs = rows[:, :, buf.sl_next_obs].reshape(k * b, self.obs_dim)
         a2 = self._pass("actor_target", k * b).forward(next_obs)
@@ -264,7 +268,7 @@ class TD3Agent:
         x = torch.cat((next_obs, a2), dim=1).unsqueeze(0).expand(2, -1, -1)
         q = self._pass("critic_target", k * b).forward(x)
         q_min = torch.minimum(q[0], q[1]).view(k, b, 1)
-        not_done = rows[:, :, buf.col_done:buf.col_done + 1].neg().add_(1.0).mul_(cfg.gamma)
+        not_done = rows[:, :, buf.col_done:buf.col_done + 1].neg().add_(self._one).mul_(self._gamma)
         return torch.addcmul(rows[:, :, buf.col_rew:buf.col_rew + 1], not_done, q_min)
 
     def _critic_step(self, x: torch.Tensor, y: torch.Tensor) -> None:
@@ -275,7 +279,8 @@ class TD3Agent:
         b = x.shape[1]
         critic = self._pass("critic", b)
         td = critic.forward(x) - y
-        critic.backward(td * (2.0 / b), self._cgw, self._cgb)
+        scale = self._td_scale if b == self.cfg.batch_size else torch.tensor(2.0 / b)
+        critic.backward(td * scale, self._cgw, self._cgb)
         self.critic_opt.step()
         self.critic_updates += 1
         self._last_td = td
