@@ -225,7 +225,7 @@ class TD3Agent:
         rows = self.buffer.sample(self._rng_replay, n_steps, cfg.batch_size)
         noise = torch.randn((n_steps, cfg.batch_size, self.act_dim), generator=self._gen)
         noise.mul_(cfg.target_noise).clamp_(-cfg.noise_clip, cfg.noise_clip)
-        with torch.no_grad():
+        with torch.inference_mode():  # no autograd bookkeeping at all: cheaper per op than no_grad
             batches = rows.unbind(0)
             critic_in = rows[:, :, self.buffer.sl_obs_act].unsqueeze(1).expand(-1, 2, -1, -1).unbind(0)
             i = 0
@@ -252,7 +252,8 @@ class TD3Agent:
             lead = (ws[0].shape[0], rows) if ws[0].dim() == 3 else (rows,)
             if len(self._passes) >= PASSES_KEPT:
                 del self._passes[next(iter(self._passes))]
-            p = self._passes[(net, rows)] = _Pass(ws, bs, activation, out_tanh, lead)
+            with torch.inference_mode(False):  # plain tensors: a step called outside update writes them too
+                p = self._passes[(net, rows)] = _Pass(ws, bs, activation, out_tanh, lead)
         return p
 
     def _td_targets(self, rows: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
