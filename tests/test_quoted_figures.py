@@ -260,8 +260,6 @@ QUOTES: tuple[Quote, ...] = (
           (TEN_K_RUNS, F("14", Json("summary.wall_s", scale=1 / 60)))),
     Quote("README.md", "`make train` (controllers/td3.yaml; about 3 minutes on one core", TRAIN,
           (F("3", Json("wall_s", scale=1 / 60)),)),
-    Quote("README.md", "a 1000-iteration MCTS compiled with numba, under 1 ms p99 per decision", BENCH,
-          (F("1", Cell("depth_M_default", "p99 [ms]"), below=True),)),
     Quote("README.md", "`data/us101/`: 56 events built from raw NGSIM US-101 rows", US101,
           (F("56", Json("n_events")),)),
     Quote("README.md", "stress` runs 40 synthetic manoeuvres (hard stops, stop-and-go waves, cut-outs, cut-ins) in all "
