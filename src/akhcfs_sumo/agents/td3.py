@@ -66,7 +66,8 @@ def configure_torch(threads: int | None = 1, flush_denormal: bool | None = True)
 
 def _clip_unit(x: np.ndarray) -> np.ndarray:
     """``np.clip(x, -1, 1)`` in place: the same values (the max, then the min; NaN stays), a third of its call cost."""
-    return np.minimum(np.maximum(x, -1.0, out=x), 1.0, out=x)
+    np.minimum(np.maximum(x, -1.0, out=x), 1.0, out=x)
+    return x
 
 
 class TD3Agent:
