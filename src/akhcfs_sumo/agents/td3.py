@@ -66,7 +66,8 @@ def configure_torch(threads: int | None = 1, flush_denormal: bool | None = True)
 
 def _clip_unit(x: np.ndarray) -> np.ndarray:
     """``np.clip(x, -1, 1)`` in place: the same values (the max, then the min; NaN stays), a third of its call cost."""
-    return np.minimum(np.maximum(x, -1.0, out=x), 1.0, out=x)
+    clipped: np.ndarray = np.minimum(np.maximum(x, -1.0, out=x), 1.0, out=x)
+    return clipped
 
 
 class TD3Agent:
@@ -150,8 +151,8 @@ class TD3Agent:
         self._np_b = tuple(b.numpy() for b in self._ab)
         self._net: ActorNet | None = None  # the packed actor, rebuilt when actor_updates moves (see _actor)
         self._net_key = -1
-        self._act_work = actor_workspace(actor_net(self._np_w, self._np_b, cfg_.actor_activation))
-        self._act_kernel = Kernel(actor_batch)
+        self._act_kernel: Kernel | None = None  # the compiled forward and its workspace, from the first action on
+        self._act_work: np.ndarray | None = None
         self._last_td: torch.Tensor | None = None
         self._last_q1: torch.Tensor | None = None
 
@@ -181,6 +182,8 @@ class TD3Agent:
         if self._net_key != self.actor_updates or self._net is None:
             self._net = actor_net(self._np_w, self._np_b, self.cfg.actor_activation)
             self._net_key = self.actor_updates
+        if self._act_kernel is None:  # here, not in __init__: building it makes numba's one-time set-up (~0.6 s)
+            self._act_kernel, self._act_work = Kernel(actor_batch), actor_workspace(self._net)
         return act(self._net, obs, self._act_work, self._act_kernel)
 
     def normalize_action(self, act: np.ndarray) -> np.ndarray:
