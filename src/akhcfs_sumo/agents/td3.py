@@ -8,14 +8,16 @@ counts critic updates globally (the actor and the target networks are updated on
 critic updates, across update bursts), where SpinningUp's code restarts its counter at every burst of
 ``update_every`` updates. See ``docs/td3.md``.
 
-Speed (one CPU thread; the networks are tiny, so the cost is per-operation overhead, not arithmetic): the
-twin critics are one stacked network evaluating both heads with one ``baddbmm`` per layer; every network's
+Speed (one CPU thread; the networks are tiny, so much of the cost is per-operation overhead): the twin
+critics are one stacked network evaluating both heads with one ``baddbmm`` per layer; every network's
 parameters, gradients, targets and Adam moments are single flat vectors (Adam is one fused-kernel call,
-Polyak averaging one ``lerp_``); gradients are computed by a hand-written backward pass (checked against
-autograd in the tests) instead of the autograd engine; acting uses numpy views of the actor weights (no
-torch call per env step); the replay buffer is one preallocated float32 array from which a whole burst of
-mini-batches is gathered at once; the TD targets of all critic steps between two target-network updates
-are computed in one batched forward. No ``.item()`` on the hot path.
+Polyak averaging one ``_foreach_lerp_``); gradients are computed by a hand-written backward pass (checked
+against autograd in the tests) instead of the autograd engine, in training passes that keep their layer buffers
+(:class:`~akhcfs_sumo.agents.networks._Pass`), under ``torch.inference_mode``; acting runs the package's compiled
+actor forward on numpy views of the actor weights (no torch call per env step); the replay buffer is one
+preallocated float32 array from which a whole burst of mini-batches is gathered at once; the TD targets of all
+critic steps between two target-network updates are computed in one batched forward. No ``.item()`` on the hot
+path.
 
 Creating a :class:`TD3Agent` changes no process-wide torch setting. For speed, the caller asks for them with
 :func:`configure_torch` (``akhcfs train`` does): one intra-op thread (these networks are far too small for
