@@ -95,7 +95,7 @@ evaluate: $(if $(filter ray,$(BACKEND)),$(VENV)/.extras,$(STAMP))
 		--seeds $(SEEDS) --workers $(WORKERS) --backend $(BACKEND) --name $(NAME) $(if $(filter 1,$(STRESS)),--stress) $(DATA_ARG)
 	$(AKHCFS) report --name $(NAME)
 
-# Issue 10's study (docs/study.md): TD3 seeds (+ policy_delay 500), best/mid/last policies, td3/hcfs/akhcfs with each on
+# The TD3-spectrum study (docs/study.md): TD3 seeds (+ policy_delay 500), best/mid/last policies, td3/hcfs/akhcfs with each on
 # every test event x 15 scenarios, CACC twice; resumable (rerun the same command). QUICK=1: the tiny CI version.
 study: $(if $(filter ray,$(BACKEND)),$(VENV)/.extras,$(STAMP))
 	$(AKHCFS) study --workers $(WORKERS) --backend $(BACKEND) $(if $(STUDY_SEEDS),--seeds $(STUDY_SEEDS)) \

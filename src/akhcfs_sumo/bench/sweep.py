@@ -83,7 +83,7 @@ THROUGHPUT_CASES: dict[str, tuple[str, dict[str, Any], dict[str, Any] | None, bo
 }
 """what the throughput benchmark measures: a label, the controller, its options batched and, where they differ, its
 options unbatched, and whether the runs read SUMO's fuel and CO2 (both paths alike; ``--no-energy`` when not).
-``akhcfs_vs_reference`` is the path before issue 13 against the default one: AK-HCFS at depth M with Pseudo-code 4
+``akhcfs_vs_reference`` is the reference search alone against the default path: AK-HCFS at depth M with Pseudo-code 4
 as written (``mcts_kernel: reference``), every run alone, against the default exact kernel (``decided``) batched;
 ``akhcfs_fastest`` the same against ``decided_fast_tanh`` batched (the same chosen R on every decision tested:
 ``tests/test_mcts_fast.py``)"""

@@ -246,7 +246,7 @@ def add_evaluate_parser(sub: Any) -> argparse.ArgumentParser:
 def add_study_parser(sub: Any) -> argparse.ArgumentParser:
     """Add the ``study`` subcommand (``akhcfs study``, docs/study.md)."""
     st: argparse.ArgumentParser = sub.add_parser(
-        "study", help="a spectrum of TD3 policies and whether HCFS / AK-HCFS rescue them (issue 10; resumable)",
+        "study", help="a spectrum of TD3 policies and whether HCFS / AK-HCFS rescue them (resumable)",
         description="Train TD3 with every seed (and once with policy_delay 500), keep the best held-back, a middle "
                     "and the last policy of each, run td3, hcfs and akhcfs with every one on all test events x 15 "
                     "scenarios (plus CACC and the literal CACC), and write study.md, spectrum.csv, rescue.csv, "
