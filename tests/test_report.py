@@ -54,6 +54,7 @@ def test_report_and_figures_exist(sweep):
     md = rep["path"].read_text()
     for head in ("## Table 3", "## Table 4", "## Table 5", "## Table 6", "## Case 1 (Fig. 12)",
                  "## Case 2 (Fig. 13)", "string stability", "energy", "stress events", "## Differences from the paper",
+                 "## Beyond the paper: the start-up transient",
                  "## Provenance"):
         assert head in md
     for k in [f"fig{i}" for i in range(3, 14)] + ["string_stability"]:

@@ -86,6 +86,10 @@ class SimConfig:
     acceleration (the speed floored at 0; a CACC vehicle receives it by V2V), or read the recording (ablation)"""
     road_margin: float = 20.0
     """free road kept behind the last follower and ahead of the leader's final position [m]"""
+    initial_condition: Literal["paper", "equilibrium"] = "paper"
+    """how the followers start: the paper's (every follower at the head's speed and ``initial_time_headway``;
+    R4, R33) or at equilibrium (every follower at the head's speed and its own model's steady gap: a human at
+    its IDM's, an AV at its controller's; R33), which leaves out the start-up transient"""
 
 
 @dataclass(frozen=True)
@@ -218,8 +222,23 @@ class Config:
         return dataclasses.asdict(self)
 
     def digest(self) -> str:
-        """Stable hash of the configuration (16 hex digits)."""
-        return config_hash(self)
+        """Stable hash of the configuration (16 hex digits; settings at their :data:`DIGEST_NEUTRAL` value left out)."""
+        return config_hash(digest_dict(self))
+
+
+DIGEST_NEUTRAL: dict[tuple[str, str], Any] = {("sim", "initial_condition"): "paper"}
+"""Settings that were added after runs had been keyed, with the value that reproduces those runs: at that value a
+setting is left out of every digest, so a configuration that does what it did before the setting existed keeps its
+digest (and its runs stay reusable); any other value enters the digest."""
+
+
+def digest_dict(cfg: Config) -> dict[str, Any]:
+    """The configuration as the plain dict that digests hash: :data:`DIGEST_NEUTRAL` settings at their value omitted."""
+    d = cfg.to_dict()
+    for (section, name), value in DIGEST_NEUTRAL.items():
+        if d.get(section, {}).get(name) == value:
+            d[section] = {k: v for k, v in d[section].items() if k != name}
+    return d
 
 
 T = TypeVar("T")

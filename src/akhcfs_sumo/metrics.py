@@ -10,7 +10,10 @@ For follower i (1 = right behind the head) over the steps it drove:
 * ``mean_speed`` [m/s];
 * ``mean_abs_thw_error`` [s]: mean |gap / v - 0.6| over steps with v > 1 m/s (time-headway tracking);
 * ``episode_reward``: sum over the transitions of Eq. (15), evaluated for every follower (humans too, so
-  positions compare across scenarios).
+  positions compare across scenarios);
+* ``sum_abs_jerk`` / ``sum_abs_jerk_start`` [m/s^3 x transitions]: sum of |Jerk_k| over every transition and over
+  those of the first :data:`START_WINDOW` seconds, ``n_ttc_steps_start`` the TTC-window steps among them (the
+  start-up transient's share; R33).
 """
 
 from __future__ import annotations
@@ -24,8 +27,19 @@ from akhcfs_sumo.mdp import jerk, reward_array, reward_params, ttc_array
 from akhcfs_sumo.sim.run import RunResult
 
 METRIC_COLUMNS = ["follower", "kind", "collision", "collision_step", "min_gap", "mean_ttc", "n_ttc_steps",
-                  "mean_abs_jerk", "max_abs_jerk", "mean_speed", "mean_abs_thw_error", "episode_reward"]
+                  "mean_abs_jerk", "max_abs_jerk", "mean_speed", "mean_abs_thw_error", "episode_reward",
+                  "sum_abs_jerk", "sum_abs_jerk_start", "n_ttc_steps_start"]
 """Per-follower metric columns, in table order."""
+
+START_WINDOW = 5.0
+"""The first seconds of a run counted as its start-up transient [s] (R33): steps k with k * dt < 5 s, and the
+transitions that leave them. Stated before any share was computed: the first collisions seen at the paper's start
+came 2.5-4.6 s in."""
+
+
+def start_steps(dt: float) -> int:
+    """How many steps (and transitions) of a run fall in its first :data:`START_WINDOW` seconds."""
+    return round(START_WINDOW / dt)
 
 
 def follower_metrics(result: RunResult, cfg: Config) -> list[dict[str, Any]]:
@@ -38,6 +52,7 @@ def follower_metrics(result: RunResult, cfg: Config) -> list[dict[str, Any]]:
     jerk_ = jerk(tr.a[1:], tr.a[:-1], tr.dt)  # (T-1, n): Eq. (10), a[0] = 0 is a_perform_{-1}
     terms = reward_array(gaps[1:], dv[1:], tr.v[1:, 1:], dv0[1:], jerk_[:, 1:], reward_params(cfg))
     t = ttc_array(gaps, dv)
+    n_w = start_steps(tr.dt)
     rows = []
     for j in range(n - 1):
         i = j + 1
@@ -60,5 +75,8 @@ def follower_metrics(result: RunResult, cfg: Config) -> list[dict[str, Any]]:
             "mean_speed": float(v.mean()),
             "mean_abs_thw_error": float(np.abs(thw - cfg.cacc.t_hw).mean()) if thw.size else float("nan"),
             "episode_reward": float(terms["reward"][:, j].sum()),
+            "sum_abs_jerk": float(np.abs(jerk_[:, i]).sum()),
+            "sum_abs_jerk_start": float(np.abs(jerk_[:n_w, i]).sum()),
+            "n_ttc_steps_start": int(in_range[:n_w].sum()),
         })
     return rows

@@ -32,6 +32,14 @@ class Controller(ABC):
     def observe(self, state: PlatoonState, ego: int, applied: float) -> None:  # noqa: B027 (optional hook)
         """Told, after the step, which command was actually applied to ``ego`` (e.g. after a safety fallback)."""
 
+    def steady_gap(self, v: float) -> float | None:
+        """The bumper gap this controller keeps behind a leader at its own steady speed ``v`` [m], where it has one.
+
+        Used by ``sim.initial_condition: equilibrium`` (R33); None (the default) stands for the MDP's optimum
+        (:func:`akhcfs_sumo.vehicles.platoon.av_steady_gap`).
+        """
+        return None
+
     def describe(self) -> dict[str, Any]:
         """Parameters worth recording next to the results."""
         return {"name": self.name}

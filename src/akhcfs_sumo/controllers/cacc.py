@@ -101,6 +101,10 @@ class CACCController(Controller):
             self._e_prev[ego] = e
         return cacc_command(e, e_dot, v_ego, p)
 
+    def steady_gap(self, v: float) -> float:
+        """Eq. (5)'s spacing policy at zero error: ``s_0 + t_hw * v`` [m] (R33)."""
+        return self.p.standstill_gap + self.p.t_hw * v  # Eq. (5), e_k = 0
+
     def describe(self) -> dict[str, object]:
         """CACC gains."""
         c = self.cfg.cacc

@@ -36,10 +36,12 @@ from akhcfs_sumo.report.tables import (
     energy_tables,
     headway_tables,
     jerk_counts,
+    sim_settings,
     split_sets,
     stats_tables,
     stress_tables,
     string_stability_tables,
+    transient_tables,
 )
 from akhcfs_sumo.sweep.results import load_tables
 
@@ -139,7 +141,9 @@ def build_report(sweep_dir: str | Path, out_dir: str | Path | None = None) -> di
         case1_detail=case1_detail, case2=case2, n_fig13=n13,
         string_stability=string_stability_tables(res, runs, ctl, scs), energy=energy_tables(res, ctl, scs),
         stress=stress_tables(sets["res_stress"], sets["runs_stress"], ctl), figures=fig, out=out,
-        headway=headway_tables(res, ctl), facts=facts, rendered_by=code_version())
+        headway=headway_tables(res, ctl), facts=facts, rendered_by=code_version(),
+        transient=transient_tables(*((res, runs) if n_events else (sets["res_stress"], sets["runs_stress"])), ctl,
+                                   sim_settings(man)))
     md = render(rd)
     problems = check_claims(md, facts)
     if problems:

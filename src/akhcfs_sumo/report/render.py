@@ -73,6 +73,8 @@ class ReportData:
     differences end without their reasons)"""
     rendered_by: str | None = None
     """the code version that renders the report (None: :func:`~akhcfs_sumo.provenance.code_version` now)"""
+    transient: dict[str, Any] | None = None
+    """the start-up transient's shares (:func:`~akhcfs_sumo.report.tables.transient_tables`; None: not computed)"""
 
 
 def _f(v: Any, nd: int = 4) -> str:
@@ -394,6 +396,41 @@ def _headway(rd: ReportData) -> list[str]:
                      + [["vehicles", *[f"{hw['n_av'][c]} of {hw['n_av_total'][c]}" for c in ctl]]]), ""]
 
 
+def _share(part: float, whole: float) -> str:
+    """``part of whole (pct)``, or ``0 of 0``."""
+    return f"{part:g} of {whole:g}" + (f" ({100.0 * part / whole:.0f} %)" if whole else "")
+
+
+def _transient(rd: ReportData) -> list[str]:
+    """Beyond the paper: how much of the collisions, |jerk| and TTC-window steps the first seconds hold (R33)."""
+    tr = rd.transient
+    if tr is None or not tr["controllers"]:
+        return []
+    w, ic = tr["window_s"], tr["initial_condition"]
+    rows, missing = [], []
+    for c, r in tr["controllers"].items():
+        for kind in ("A", "H"):
+            k = r[kind]
+            if not k["vehicles"]:
+                continue
+            if k["covered"] < k["vehicles"]:
+                missing.append(f"{name_of(c)} {kind}: {k['covered']} of {k['vehicles']}")
+            rows.append([name_of(c), kind, _share(r["collisions_start"], r["collisions"]) if kind == "A" else "",
+                         k["jerk_share"], k["ttc_share"], k["ttc_steps"], k["time_share"]])
+    L = ["## Beyond the paper: the start-up transient", "",
+         f"The first {w:g} s of every run (steps k < {tr['window_steps']}; the window was fixed before any share was "
+         f"computed). Initial condition: `sim.initial_condition: {ic}` (docs/paper_readings.md R4, R33). Per "
+         "controller: its runs' collisions at a step inside the window; per vehicle kind (A: AV, H: human "
+         "driver), the window's share of the summed |jerk| and of the steps with 0 <= TTC <= 2.7 s, beside the "
+         "window's share of all transitions (what a uniform spread would give).", "",
+         md_table(["controller", "kind", "collisions in the window", "|jerk| share", "TTC-step share",
+                   "TTC steps", "transitions share"], rows, 3), ""]
+    if missing:
+        L += ["Follower rows without the window's columns (their records predate them; left out of the shares): "
+              + "; ".join(missing) + ".", ""]
+    return L
+
+
 def _energy(rd: ReportData) -> list[str]:
     """Beyond the paper: SUMO's fuel and CO2 per vehicle-km."""
     data, ctl, scs, energy = rd.tables, rd.controllers, rd.scenarios, rd.energy
@@ -499,10 +536,10 @@ def _provenance(rd: ReportData) -> list[str]:
 
 
 SECTIONS = (_title, _summary, _header, _table3, _tables_4_6, _figures_3_11, _case1, _case2, _string_stability,
-            _headway, _energy, _stress, _differences, _provenance)
+            _headway, _transient, _energy, _stress, _differences, _provenance)
 """The report's sections, in order."""
 
-STRESS_ONLY_SECTIONS = (_title, _stress_summary, _header, _stress, _provenance)
+STRESS_ONLY_SECTIONS = (_title, _stress_summary, _header, _stress, _transient, _provenance)
 """The sections of a report without recorded events (stress events only): nothing of the paper's to show."""
 
 

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from akhcfs_sumo.metrics import START_WINDOW, start_steps
 from akhcfs_sumo.report.paper import JERK_COMFORT, METRICS
 
 
@@ -248,3 +249,48 @@ def choose_case1(runs: pd.DataFrame, cases: pd.DataFrame, controllers: Sequence[
         return {"status": "no_companion", "controller": who, "partner": partner, "run": mine.iloc[0].to_dict()}
     return {"status": "ok", "controller": who, "partner": partner, "run": best[0].to_dict(),
             "companion": best[1].to_dict()}
+
+
+def sim_settings(manifest: dict[str, Any]) -> dict[str, Any]:
+    """The ``sim`` section the sweep's controllers ran with: one dict of every setting the controllers share."""
+    sims = [c.get("sim", {}) for c in (manifest.get("configs") or {}).values() if isinstance(c, dict)]
+    if not sims:
+        return {}
+    return {k: v for k, v in sims[0].items() if all(s.get(k) == v for s in sims[1:])}
+
+
+def transient_tables(res: pd.DataFrame, runs: pd.DataFrame, controllers: Sequence[str],
+                     sim: dict[str, Any]) -> dict[str, Any]:
+    """The start-up transient's share per controller (R33): what falls in the first ``START_WINDOW`` seconds.
+
+    Per controller: the collisions at a step k < ``start_steps(dt)`` among all its collisions; over its AVs and
+    over its human drivers, the share of sum |jerk| and of TTC-window steps in the window, beside the share of
+    the transitions that lie in the window (what a uniform spread would give). ``coverage`` counts the follower
+    rows that carry the window's columns (records written before the columns existed lack them). ``sim`` is the
+    sweep's :func:`sim_settings` (its step length; its initial condition, ``paper`` where not recorded).
+    """
+    n_w = start_steps(float(sim.get("dt", 0.1)))
+    out: dict[str, Any] = {"window_s": START_WINDOW, "window_steps": n_w, "controllers": {},
+                           "initial_condition": sim.get("initial_condition", "paper")}
+    have = {"sum_abs_jerk", "sum_abs_jerk_start", "n_ttc_steps_start"} <= set(res.columns)
+    for c in controllers:
+        ru = runs[runs["controller"] == c]
+        hit = ru[ru["collision"].astype(bool)]
+        early = int((hit["collision_step"].astype(int) < n_w).sum()) if len(hit) else 0
+        row: dict[str, Any] = {"collisions": len(hit), "collisions_start": early, "runs": len(ru)}
+        g = res[res["controller"] == c]
+        for kind in ("A", "H"):
+            gk = g[g["kind"] == kind]
+            ok = gk.dropna(subset=["sum_abs_jerk", "sum_abs_jerk_start", "n_ttc_steps_start"]) if have else gk.iloc[:0]
+            steps = ok["steps"].astype(float)
+            jerk_all = float(ok["sum_abs_jerk"].sum()) if have else 0.0
+            ttc_all = float(ok["n_ttc_steps"].sum()) if have else 0.0
+            row[kind] = {
+                "vehicles": len(gk), "covered": len(ok),
+                "jerk_share": float(ok["sum_abs_jerk_start"].sum()) / jerk_all if jerk_all > 0 else math.nan,
+                "ttc_share": float(ok["n_ttc_steps_start"].sum()) / ttc_all if ttc_all > 0 else math.nan,
+                "ttc_steps": int(ttc_all),
+                "time_share": float(np.minimum(steps, n_w).sum() / steps.sum()) if steps.sum() > 0 else math.nan,
+            }
+        out["controllers"][c] = row
+    return out

@@ -225,8 +225,8 @@ def run_batch(jobs: Iterable[Job], make: Callable[[Job], Controller], cfg: Confi
         ev, sc = job.event, job.scenario
         n_f = len(sc)
         check_fits(ev, n_f, cfg, road)
-        st = initial_state(float(ev.v[0]), head_start_position(ev, n_f, cfg), sc, cfg)
         ctl = make(job)
+        st = initial_state(float(ev.v[0]), head_start_position(ev, n_f, cfg), sc, cfg, ctl.steady_gap)
         if decider is None:
             decider = decider_for(ctl, slots, n_max, length, dt)
         rec_x = np.asarray(ev.x, dtype=float)

@@ -26,7 +26,7 @@ from akhcfs_sumo.errors import RoadTooShortError
 from akhcfs_sumo.sim.backend import Backend
 from akhcfs_sumo.sim.cosim import vehicle_ids
 from akhcfs_sumo.vehicles.lag import lag_params, lag_step
-from akhcfs_sumo.vehicles.platoon import bumper_gap, initial_state, platoon_extent
+from akhcfs_sumo.vehicles.platoon import AVGap, bumper_gap, initial_state, platoon_extent
 
 
 @dataclass
@@ -150,14 +150,15 @@ class PlatoonRun:
     collision_pair: tuple[str, str] | None
     """SUMO ids (rear vehicle, front vehicle) of the collision; None without one or when no follower was named"""
 
-    def __init__(self, event: Event, scenario: str, cfg: Config, backend: Backend, road: float | None = None) -> None:
+    def __init__(self, event: Event, scenario: str, cfg: Config, backend: Backend, road: float | None = None,
+                 av_gap: AVGap | None = None) -> None:
         self.event, self.scenario, self.cfg = event, scenario, cfg
         n_f = len(scenario)
         check_fits(event, n_f, cfg, backend.road_length if road is None else road)
         self.backend = backend
         self.dt = cfg.sim.dt
         self.lag = lag_params(cfg)
-        self.state = initial_state(float(event.v[0]), head_start_position(event, n_f, cfg), scenario, cfg)
+        self.state = initial_state(float(event.v[0]), head_start_position(event, n_f, cfg), scenario, cfg, av_gap)
         backend.reset(self.state, scenario)
         rec_x = np.asarray(event.x, dtype=float)
         self.head_v_next = ((rec_x[1:] - rec_x[:-1]) / self.dt).tolist()  # v_k = (x_{k+1} - x_k) / dt
@@ -238,7 +239,7 @@ def run_event(event: Event, scenario: str, controller: Controller, cfg: Config, 
         the run's :class:`RunResult` with its trace.
     """
     t0 = time.perf_counter()
-    run = PlatoonRun(event, scenario, cfg, backend, road)
+    run = PlatoonRun(event, scenario, cfg, backend, road, controller.steady_gap)
     controller.reset(scenario, cfg, seed)
     controller.bind_event(run.head_v_next)
     state = run.state

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from akhcfs_sumo.config import Config, config_hash
+from akhcfs_sumo.config import Config, config_hash, digest_dict
 from akhcfs_sumo.controllers import available
 from akhcfs_sumo.controllers.base import Controller
 from akhcfs_sumo.errors import UserError
@@ -189,7 +189,7 @@ def _names(inputs: Sequence[Input]) -> dict[str, str]:
 
 def _config_without_path(cfg: Config) -> dict[str, Any]:
     """The configuration as a dict, the policy path left out (the policy enters by content, or not at all)."""
-    d = cfg.to_dict()
+    d = digest_dict(cfg)
     if isinstance(d.get("policy"), dict):
         d["policy"] = {**d["policy"], "path": ""}
     return d
@@ -217,7 +217,7 @@ def setup_hash(cfg: Config, options: dict[str, Any]) -> str:
 
 def legacy_hash(cfg: Config, describe: dict[str, Any], options: dict[str, Any]) -> str:
     """The hash of the keys before :data:`KEY_VERSION` 2: configuration (with the policy path) and description."""
-    hashed: dict[str, Any] = {"config": cfg.to_dict(), "controller": describe}
+    hashed: dict[str, Any] = {"config": digest_dict(cfg), "controller": describe}
     if options:
         hashed["options"] = dict(sorted(options.items()))
     return config_hash(hashed)

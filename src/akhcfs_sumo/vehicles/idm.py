@@ -105,3 +105,15 @@ def idm_next_speed(v: float, v_lead: float, gap: float, p: IDMParams) -> float:
     v_max = min(p.v_desired, v + dt * p.accel, v_pos)
     v_next = max(v_min, v_max)
     return 0.0 if v_next < STANDSTILL_SPEED else v_next  # SUMO's standstill snap
+
+
+def idm_equilibrium_gap(v: float, p: IDMParams) -> float:
+    """The bumper gap at which an IDM follower keeps speed ``v`` behind a leader at ``v`` [m].
+
+    Eq. (23) at zero acceleration with Eq. (24) at zero speed difference: ``(s0 + v T) / sqrt(1 - (v/v0)^delta)``.
+    ValueError at or above the desired speed, where the IDM has no steady state behind a leader.
+    """
+    free = 1.0 - (v / p.v_desired) ** p.delta
+    if v < 0.0 or free <= 0.0:
+        raise ValueError(f"no IDM steady state at {v:.3f} m/s (desired speed {p.v_desired} m/s)")
+    return (p.min_gap + v * p.tau) / math.sqrt(free)  # Eqs. (23)-(24), dv = 0, acceleration 0

@@ -9,7 +9,7 @@ lookahead; ``tests/test_cosim.py`` checks it against SUMO over whole events in e
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -17,7 +17,7 @@ import numpy as np
 
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.jit import formula
-from akhcfs_sumo.vehicles.idm import IDMParams, idm_next_speed, idm_params
+from akhcfs_sumo.vehicles.idm import IDMParams, idm_equilibrium_gap, idm_next_speed, idm_params
 from akhcfs_sumo.vehicles.lag import LagParams, lag_params, lag_step
 
 
@@ -74,26 +74,64 @@ def scenario_is_av(scenario: str) -> tuple[bool, ...]:
     return (False, *(c == "A" for c in scenario))
 
 
-def initial_state(v0: float, x_head0: float, scenario: str, cfg: Config) -> PlatoonState:
-    """The paper's initial condition (Section 4.1): every follower at the head's speed, time headway 0.6 s.
+AVGap = Callable[[float], "float | None"]
+"""An AV's steady bumper gap at a speed [m] (a controller's ``steady_gap``; None: the MDP's optimum)."""
 
-    The initial bumper gap is ``max(initial_time_headway * v0, initial_min_gap)`` (paper_readings R4).
+
+def initial_state(v0: float, x_head0: float, scenario: str, cfg: Config, av_gap: AVGap | None = None) -> PlatoonState:
+    """The platoon at step 0: every follower at the head's speed ``v0``, the gaps of :func:`initial_gaps`.
+
+    ``sim.initial_condition: paper`` is the paper's (Section 4.1; R4): every bumper gap
+    ``max(initial_time_headway * v0, initial_min_gap)``; ``equilibrium`` puts each follower at its own model's
+    steady gap (R33), the AVs' from ``av_gap`` (the run's controller).
     """
     is_av = scenario_is_av(scenario)
-    gap0 = initial_gap(v0, cfg)
-    x = [x_head0 - i * (gap0 + cfg.vehicle.length) for i in range(len(is_av))]
     n = len(is_av)
+    if cfg.sim.initial_condition == "paper":
+        gap0 = initial_gap(v0, cfg)
+        x = [x_head0 - i * (gap0 + cfg.vehicle.length) for i in range(n)]
+    else:
+        x = [x_head0]
+        for g in initial_gaps(v0, scenario, cfg, av_gap):
+            x.append(x[-1] - g - cfg.vehicle.length)
     return PlatoonState(0, x, [float(v0)] * n, [0.0] * n, is_av, cfg.vehicle.length, cfg.sim.dt)
 
 
 def initial_gap(v0: float, cfg: Config) -> float:
-    """Initial bumper gap of every follower [m]: time headway x speed, floored (paper_readings R4)."""
+    """The paper's initial bumper gap of every follower [m]: time headway x speed, floored (paper_readings R4)."""
     return max(cfg.sim.initial_time_headway * v0, cfg.sim.initial_min_gap)
 
 
+def av_steady_gap(v0: float, cfg: Config, av_gap: AVGap | None = None) -> float:
+    """An AV's equilibrium bumper gap at ``v0`` [m] (R33): its controller's, else the MDP's optimum.
+
+    The MDP's optimum is the reward's headway ``reward.t_desire`` (Eqs. 13-14), floored at ``sim.initial_min_gap``
+    (the reward has no standstill gap).
+    """
+    g = av_gap(v0) if av_gap is not None else None
+    return float(g) if g is not None else max(cfg.reward.t_desire * v0, cfg.sim.initial_min_gap)
+
+
+def initial_gaps(v0: float, scenario: str, cfg: Config, av_gap: AVGap | None = None) -> list[float]:
+    """The bumper gap of each follower at step 0 [m], front first (``sim.initial_condition``; R4, R33)."""
+    if cfg.sim.initial_condition == "paper":
+        return [initial_gap(v0, cfg)] * len(scenario)
+    human = idm_equilibrium_gap(v0, idm_params(cfg))
+    return [av_steady_gap(v0, cfg, av_gap) if c == "A" else human for c in scenario]
+
+
 def platoon_extent(v0: float, n_followers: int, cfg: Config) -> float:
-    """Distance from the last follower's rear bumper to the head's front bumper at the start [m]."""
-    return (n_followers + 1) * cfg.vehicle.length + n_followers * initial_gap(v0, cfg)
+    """Distance from the last follower's rear bumper to the head's front bumper at the start [m].
+
+    The same for every scenario and controller of ``n_followers`` (so that every run of an event starts the head
+    at the same place): under ``equilibrium`` each gap is the largest of the paper's, the IDM's, the MDP's optimum
+    and the CACC's spacing policy.
+    """
+    gap = initial_gap(v0, cfg)
+    if cfg.sim.initial_condition != "paper":
+        cacc = cfg.cacc.standstill_gap + cfg.cacc.t_hw * v0  # Eq. (5) at zero error
+        gap = max(gap, idm_equilibrium_gap(v0, idm_params(cfg)), av_steady_gap(v0, cfg), cacc)
+    return (n_followers + 1) * cfg.vehicle.length + n_followers * gap
 
 
 class PlatoonParams(NamedTuple):
