@@ -10,7 +10,7 @@ condition (every follower at the head's speed, 0.6 s headway) and last long enou
 * ``stress:drop_V0toV1_dD``: a sudden speed drop from V0 to V1 at D m/s^2 (20 to 10 at 3, 25 to 10 at 6, 30 to
   15 at 9), then constant V1 for 20 s.
 
-Manoeuvres from the platoon's steady state (issue 10 item 4): the head first drives ``WARMUP_S`` at constant
+Manoeuvres from the platoon's steady state: the head first drives ``WARMUP_S`` at constant
 speed V (the platoon settles), then
 
 * ``stress:stop_vV_dD``: a hard stop from V (15, 24, 33 m/s) at D m/s^2 (2, 2.75, 3.5), then standstill 20 s;

@@ -15,7 +15,7 @@ from akhcfs_sumo.paths import RESULTS_DIR
 from akhcfs_sumo.study import StudySettings, run_study
 
 DEFAULT_SEEDS = "0-4"
-"""the training seeds of the study (issue 10: at least 5)"""
+"""the training seeds of the study (at least 5, so that a claim rests on several seeds)"""
 QUICK_SEEDS = "0-1"
 """the training seeds of ``--quick``"""
 

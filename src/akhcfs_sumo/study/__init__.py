@@ -1,4 +1,4 @@
-"""The study of issue 10: a spectrum of TD3 policies, and whether HCFS and AK-HCFS rescue them (``akhcfs study``).
+"""The TD3-spectrum study: a spectrum of TD3 policies, and whether HCFS and AK-HCFS rescue them (``akhcfs study``).
 
 Does a hybrid make TD3 safe whatever TD3's quality? The study trains TD3 with several seeds (and once with the
 literal policy delay 500, R16), keeps the best held-back, a middle and the last policy of each training, runs TD3,

@@ -58,7 +58,7 @@ CACC_RUNS = {"cacc": [], "cacc_literal": ["cacc.standstill_gap=0"]}
 PROJECT_AGENT = "td3"
 """``train.agent`` of the project's trainings (``s<seed>``, ``d500``): the package's TD3Agent"""
 PEER_AGENT = "sb3"
-"""``train.agent`` of the peer trainings: Stable-Baselines3's TD3 (issue 10 item 1)"""
+"""``train.agent`` of the peer trainings: Stable-Baselines3's TD3"""
 PEER_PREFIX = "sb3_"
 """the peer of training ``s<seed>`` is ``sb3_s<seed>``"""
 PEER_KINDS = ("best", "last")

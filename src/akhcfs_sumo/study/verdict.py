@@ -1,4 +1,4 @@
-"""The study's verdict on the paper's claims (issue 10 item 5): reproduced, not reproduced or inconclusive.
+"""The study's verdict on the paper's claims: reproduced, not reproduced or inconclusive.
 
 The paper claims that TD3 alone collides most, HCFS less and AK-HCFS least (58 -> 1 -> 0 collisions), that
 AK-HCFS's ride is not less comfortable (mean |jerk|) and not slower (mean speed). :data:`CLAIMS` lists the seven
