@@ -274,6 +274,9 @@ def add_study_parser(sub: Any) -> argparse.ArgumentParser:
                     help="run HCFS and AK-HCFS with the peer's policies too (default: TD3 alone with them)")
     st.add_argument("--no-energy", action="store_true",
                     help="the sweeps read no fuel and CO2 (the study uses no energy metric; part of the scope)")
+    st.add_argument("--diagnose", action="store_true",
+                    help="only trace why AK-HCFS fails with a finished study's policy_delay-500 policies: decision "
+                         "traces before its contacts against a rescued reference, into <study>/diagnosis/")
     st.add_argument("--no-progress", action="store_true", help="no progress bars (the phase lines stay)")
     st.set_defaults(func=Command("study"))
     return st

@@ -22,6 +22,12 @@ QUICK_SEEDS = "0-1"
 
 def run(args: argparse.Namespace) -> int:
     """Run or continue the study; 1 if any run of its sweeps failed (rerun to retry them)."""
+    if args.diagnose:
+        from akhcfs_sumo.study.diagnosis import run_diagnosis
+
+        page = run_diagnosis(args.out or str(RESULTS_DIR / "study"), progress=not args.no_progress)
+        print(f"study --diagnose: {page}")
+        return 0
     if args.steps is not None and args.steps < 1:
         raise UserError(f"--steps must be >= 1, got {args.steps}")
     if args.no_peer and args.peer_hybrids:
