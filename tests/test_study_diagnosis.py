@@ -68,9 +68,10 @@ def test_reference_is_the_project_policy_outside_d500_with_the_most_rescues():
         reference_policy(rescue[rescue["policy"] == "d500_last"])
 
 
-def _row(policy: str, role: str, n0: float, branch_near: float, err: float) -> dict[str, object]:
+def _row(policy: str, role: str, n0: float, branch_near: float, err: float, late: float = 0.0) -> dict[str, object]:
     return {"policy": policy, "role": role, "share_N0": n0, "share_td3_branch_contact_near": branch_near,
-            "near_decisions": 40, "front_error_p50_m": err}
+            "near_decisions": 40, "front_error_p50_m": err, "share_seen_late": late, "first_seen_p50": 4.0,
+            "unavoidable_p50": 9.0}
 
 
 def test_finding_applies_each_rule_at_its_threshold():
@@ -79,14 +80,28 @@ def test_finding_applies_each_rule_at_its_threshold():
         _row("a", "failure", 0.6, 0.5, 0.2),  # TD3 alone (0.6 >= 0.5 and 0.5 points above the reference)
         _row("b", "failure", 0.55, 0.05, 0.2),  # TD3 alone and a blind lookahead
         _row("c", "failure", 0.2, 0.5, 0.75),  # the front prediction (0.55 m above the reference)
-        _row("d", "failure", 0.45, 0.1, 0.6),  # none: just below every threshold
+        _row("d", "failure", 0.45, 0.1, 0.6, 0.49),  # none: just below every threshold
+        _row("e", "failure", 0.45, 0.1, 0.6, 0.5),  # seen too late only
     ])
-    lines = {ln.split("**")[1]: ln for ln in finding(table)}
+    lines = {ln.split("**")[1]: ln for ln in finding(table, 10)}
     assert "TD3 alone" in lines["a"] and "blind" not in lines["a"] and "front" not in lines["a"]
     assert "TD3 alone" in lines["b"] and "blind lookahead" in lines["b"]
     assert "front prediction" in lines["c"] and "TD3 alone" not in lines["c"]
-    assert "none of the stated causes" in lines["d"]
-    assert finding(table[table["role"] == "failure"]) == ["No reference policy was traced: no finding."]
+    assert "none of the causes stated first" in lines["d"] and "too late" not in lines["d"]
+    assert "none of the causes stated first" in lines["e"] and "seen too late: in 50%" in lines["e"]
+    assert finding(table[table["role"] == "failure"], 10) == ["No reference policy was traced: no finding."]
+
+
+def test_lateness_counts_runs_whose_first_warning_came_after_the_last_avoidable_step():
+    rows = []
+    for run, (unav, warned) in enumerate([(8.0, [12, 11, 3]), (8.0, [8, 2]), (5.0, [])]):
+        for stc in range(15, 0, -1):
+            rows.append({"scenario": "AAAA", "event_id": f"e{run}", "steps_to_contact": stc, "N": 1, "H": 0.9,
+                         "a_td3": 0.0, "a_cacc": 0.0, "front_error_m": 0.0, "policy": "p", "role": "failure",
+                         "td3_branch_min_gap": -1.0 if stc in warned else 1.0, "unavoidable_steps": unav})
+    t = summary(pd.DataFrame(rows), 10).iloc[0]
+    # run 0 warned 12 steps before (still avoidable), run 1 at 8 (= unavoidable from 8 on), run 2 never
+    assert (t["share_seen_late"], t["first_seen_p50"], t["unavoidable_p50"]) == (pytest.approx(2 / 3), 8.0, 8.0)
 
 
 def test_lookahead_reading_behind_a_steady_head():
@@ -131,6 +146,7 @@ def test_trace_run_reads_the_window_before_the_contact(contact, monkeypatch):
     last = rows[-1]
     assert last["gap_after_m"] <= 0.0  # the last decision's reading reaches the contact
     assert all(math.isfinite(r["front_error_m"]) and math.isfinite(r["td3_branch_min_gap"]) for r in rows)
+    assert len({r["unavoidable_steps"] for r in rows}) == 1 and 0 <= rows[0]["unavoidable_steps"] <= job.contact_step
     table = summary(pd.DataFrame(rows), 10)
     assert table.loc[0, "near_decisions"] == 10 and table.loc[0, "decisions"] == len(rows)
     wrong = TracedRun(**{**job.__dict__, "contact_step": job.contact_step + 1})

@@ -42,6 +42,7 @@ from akhcfs_sumo.io import atomic_write_json, atomic_write_text
 from akhcfs_sumo.policy import actor_action, actor_workspace
 from akhcfs_sumo.sim.backend import make_backend
 from akhcfs_sumo.sim.run import run_event
+from akhcfs_sumo.stress import last_avoidable_step
 from akhcfs_sumo.study.evaluation import policy_overrides
 from akhcfs_sumo.vehicles.platoon import HeadPredictor, PlatoonState, bumper_gap
 
@@ -52,7 +53,7 @@ WINDOW_S = 3.0
 FAILING_PREFIX = "d500_"
 """the policies whose AK-HCFS failures are diagnosed (the literal ``td3.policy_delay: 500`` training)"""
 DECISION_COLUMNS = ["policy", "role", "scenario", "event_id", "ego", "k", "steps_to_contact", "N", "H", "a_td3",
-                    "a_cacc", "a", "front_error_m", "td3_branch_min_gap", "gap", "gap_after_m"]
+                    "a_cacc", "a", "front_error_m", "td3_branch_min_gap", "gap", "gap_after_m", "unavoidable_steps"]
 """one row per decision of the traced AV in the window"""
 
 
@@ -142,6 +143,10 @@ def trace_run(job: TracedRun, event: Event, policy_file: Path) -> list[dict[str,
     if not job.akhcfs_collides and res.collision:
         raise UserError(f"{job.policy} {job.scenario} {job.event_id}: the rerun collides, the study's did not")
     net = load_policy(cfg, policy_file).net
+    unavoidable = float("nan")  # steps before the contact from which full braking no longer avoids it
+    if job.akhcfs_collides:
+        las = last_avoidable_step(res.trace, job.ego, job.contact_step, cfg, event if job.ego == 1 else None)
+        unavoidable = float(job.contact_step - las - 1) if las is not None else float(job.contact_step)
     m, dt = cfg.akhcfs.horizon, cfg.sim.dt
     k0 = max(0, job.contact_step - round(WINDOW_S / dt))
     tr = res.trace
@@ -159,7 +164,8 @@ def trace_run(job: TracedRun, event: Event, policy_file: Path) -> list[dict[str,
                      "ego": ego, "k": k, "steps_to_contact": job.contact_step - k, "N": int(n), "H": float(h),
                      "a_td3": float(a_td3), "a_cacc": float(a_cacc), "a": float(a),
                      "front_error_m": xp_pred - float(tr.x[k + t, ego - 1]), "td3_branch_min_gap": low,
-                     "gap": float(tr.gaps[k, ego - 1]), "gap_after_m": float(tr.gaps[k + t, ego - 1])})
+                     "gap": float(tr.gaps[k, ego - 1]), "gap_after_m": float(tr.gaps[k + t, ego - 1]),
+                     "unavoidable_steps": unavoidable})
     return rows
 
 
@@ -184,18 +190,43 @@ def summary(decisions: pd.DataFrame, horizon: int) -> pd.DataFrame:
                      "near_decisions": len(near),
                      "share_td3_branch_contact_near": float((near["td3_branch_min_gap"] <= 0.0).mean())
                      if len(near) else float("nan"),
-                     "share_N0_near": float((near["N"] == 0).mean()) if len(near) else float("nan")})
+                     "share_N0_near": float((near["N"] == 0).mean()) if len(near) else float("nan"),
+                     **_lateness(g)})
     return pd.DataFrame(rows)
 
 
-def finding(table: pd.DataFrame) -> list[str]:
-    """The conclusion, by rules fixed before the traces were read.
+def _lateness(g: pd.DataFrame) -> dict[str, float]:
+    """Per run of a failing policy: how long before the contact it became unavoidable, and when the lookahead saw it.
+
+    ``unavoidable_p50`` is the median over runs of the steps before the contact from which full braking no longer
+    avoided it (:func:`~akhcfs_sumo.stress.last_avoidable_step`); ``first_seen_p50`` the median of the earliest
+    decision (steps before the contact) whose TD3 branch predicted a contact; ``share_seen_late`` the runs where
+    that earliest warning came when the contact was already unavoidable (or never came in the window).
+    """
+    if g["unavoidable_steps"].isna().all():
+        return {"unavoidable_p50": float("nan"), "first_seen_p50": float("nan"), "share_seen_late": float("nan")}
+    unav, seen, late = [], [], []
+    for _, r in g.groupby(["scenario", "event_id"], sort=True):
+        u = float(r["unavoidable_steps"].iloc[0])
+        warned = r.loc[r["td3_branch_min_gap"] <= 0.0, "steps_to_contact"]
+        first = float(warned.max()) if len(warned) else 0.0
+        unav.append(u)
+        seen.append(first)
+        late.append(first <= u)
+    return {"unavoidable_p50": float(np.median(unav)), "first_seen_p50": float(np.median(seen)),
+            "share_seen_late": float(np.mean(late))}
+
+
+def finding(table: pd.DataFrame, horizon: int) -> list[str]:
+    """The conclusion, by rules fixed before the traces were read, and one added after the first reading.
 
     Compared with the reference's rescued runs, a failing policy's contacts are put down to (any that hold):
     **TD3 alone** where N = 0 in at least half of its window's decisions and at least 20 points more often than in
     the reference; **a blind lookahead** where its TD3 branch predicted a contact in under a tenth of the decisions
     that were at most M steps from the real one; **the front prediction** where the rollout's median error exceeds
-    the reference's by 0.5 m or more.
+    the reference's by 0.5 m or more. Added after the first reading of the d500 traces (which met none of the
+    three): **seen too late** where in at least half of the runs the TD3 branch first predicted the contact when
+    full braking could no longer avoid it (:func:`_lateness`).
     """
     ref = table[table["role"] == "rescue"]
     if ref.empty:
@@ -213,8 +244,13 @@ def finding(table: pd.DataFrame) -> list[str]:
         if f["front_error_p50_m"] - r["front_error_p50_m"] >= 0.5:
             causes.append(f"the front prediction: median error {f['front_error_p50_m']:.2f} m "
                           f"(reference {r['front_error_p50_m']:.2f} m)")
-        lines.append(f"- **{f['policy']}**: " + ("; ".join(causes) if causes else "none of the stated causes holds")
-                     + ".")
+        late = []
+        if f["share_seen_late"] >= 0.5:  # the rule added after the first reading
+            late.append(f"seen too late: in {f['share_seen_late']:.0%} of the runs the TD3 branch first predicted "
+                        f"the contact {f['first_seen_p50']:.0f} steps before it (median), when it was already "
+                        f"unavoidable ({f['unavoidable_p50']:.0f} steps before it, median; M = {horizon})")
+        lines.append(f"- **{f['policy']}**: " + ("; ".join(causes) if causes else "none of the causes stated first "
+                                                  "holds") + (f"; {late[0]}" if late else "") + ".")
     return lines
 
 
@@ -293,11 +329,13 @@ def write_page(study_dir: Path, decisions: pd.DataFrame, record: dict[str, Any])
         "A run ends at its contact, so near it the prediction is read as far ahead as the run went.", "",
         _md(table), "",
         "## Finding", "",
-        *finding(table), "",
+        *finding(table, int(record["horizon"])), "",
         "Reading the rules: *TD3 alone* means the lookahead judged TD3's branch at least as good as CACC's over the "
         "whole horizon, so the hybrid did not blend (Eq. 17); *a blind lookahead* means the horizon of M steps did "
         "not reach the contact the TD3 branch led to; *the front prediction* means the predicted predecessor was "
-        "further off than in the rescued runs.", "",
+        "further off than in the rescued runs; *seen too late* (a rule added after the first reading of these "
+        "traces, which met none of the other three) means the lookahead's warning came when no braking could "
+        "avoid the contact any more.", "",
         "![N = 0 share and front-rollout error per policy](diagnosis.png)", "",
         "## Provenance", "",
         f"Code `{record['code_version']}`; policies (sha256): "
