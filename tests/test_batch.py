@@ -10,7 +10,7 @@ import pytest
 from akhcfs_sumo.config import Config, build_config
 from akhcfs_sumo.controllers import make_controller
 from akhcfs_sumo.controllers.base import Controller
-from akhcfs_sumo.controllers.batched import PerAVDecider, decider_for
+from akhcfs_sumo.controllers.batch_decider import PerAVDecider
 from akhcfs_sumo.data.events import load_catalogue
 from akhcfs_sumo.errors import ConfigError, RoadTooShortError
 from akhcfs_sumo.paths import DEFAULT_CATALOGUE
@@ -115,7 +115,7 @@ class Creep(Controller):
 
 def test_a_users_controller_gives_the_same_runs_batched_and_alone(cfg: Config):
     """A controller the batch has no compiled form for runs per AV, with the same results."""
-    assert isinstance(decider_for(Creep(), 4, 5, 5.0, 0.1), PerAVDecider)
+    assert isinstance(Creep().batch_decider(4, 5, 5.0, 0.1), PerAVDecider)
     jobs = [Job(e, sc, i, None) for i, (e, sc) in enumerate(
         (e, sc) for e in test_events(2) for sc in ("HAAA", "AHAH", "AAAA", "HHAA", "AAHA"))]
     jobs.append(Job(stress_events()[0], "AAAA", 3, None))
@@ -208,19 +208,19 @@ def test_decisions_with_the_same_inputs_are_made_once(controller: str, overrides
     HCFS lookaheads), so on one event with one seed the 32 AVs of the 15 four-follower scenarios have 15 distinct
     platoons in front of them (1 + 2 + 4 + 8 prefixes ending in A) at every step.
     """
-    import akhcfs_sumo.sim.batch as batch_module
-
     cfg = build_config(controller, None, overrides)
+    cls = type(make_controller(controller, cfg))
+    own = cls.batch_decider
     got: dict[bool, Any] = {}
     results: dict[bool, dict[str, RunResult]] = {}
     for share in (True, False):
-        def spy(*args: Any, share: bool = share, **kw: Any) -> Any:
-            d = decider_for(*args, **kw)
+        def spy(self: Controller, *args: Any, share: bool = share, **kw: Any) -> Any:
+            d = own(self, *args, **kw)
             d.share = share
             got[share] = d
             return d
 
-        monkeypatch.setattr(batch_module, "decider_for", spy)
+        monkeypatch.setattr(cls, "batch_decider", spy)
         jobs = [Job(test_events(1)[0], sc, 0, 30) for sc in mixed_scenarios(4)]
         results[share] = {j.scenario: r for j, r in run_batch(jobs, lambda j: make_controller(controller, cfg), cfg,
                                                                 slots=16)}

@@ -6,7 +6,8 @@ stopped leader; paper_readings R7); Eq. (4) speed reference
 ``v_ref = v_ego + kp * e_k + kd * de_k``; Eq. (3) acceleration ``a_CACC = (v_ref - v_ego) / dT``.
 ``de_k`` is ``v_front - v_ego - t_hw * a_ego`` (analytic derivative of Eq. 5) or ``(e_k - e_{k-1}) / dT``
 (``cacc.e_dot``; paper_readings R7). The command is an action of Eq. (7), bounded to +-a_bound (R24), and then
-passes the lag of Eq. (22). These formulas are written only here; the compiled lookahead calls their twins.
+passes the lag of Eq. (22). These formulas are written only here; the compiled lookahead and the batched form
+(:class:`CACCDecider`, the analytic de/dt for every AV of a batch in one call) call their twins.
 """
 
 from __future__ import annotations
@@ -15,8 +16,10 @@ from typing import NamedTuple
 
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers.base import Controller
-from akhcfs_sumo.jit import formula
-from akhcfs_sumo.vehicles.platoon import PlatoonState
+from akhcfs_sumo.controllers.batch_decider import BatchDecider
+from akhcfs_sumo.jit import Kernel, formula
+from akhcfs_sumo.sim.batch_state import BatchArrays
+from akhcfs_sumo.vehicles.platoon import PlatoonState, bumper_gap
 
 
 class CACCParams(NamedTuple):
@@ -68,6 +71,17 @@ def cacc_acceleration(gap: float, v_front: float, v_ego: float, a_ego: float, p:
     return cacc_command(spacing_error(gap, v_ego, p), spacing_error_rate(v_front, v_ego, a_ego, p), v_ego, p)
 
 
+@formula
+def cacc_all(s: BatchArrays, p: CACCParams, length: float) -> None:
+    """CACC (Eqs. 3-5, analytic de/dt) for every AV of every active slot of a batch."""
+    for b in range(s.active.shape[0]):
+        if s.active[b]:
+            for i in range(1, s.n_veh[b]):
+                if s.is_av[b, i]:
+                    s.u[b, i] = cacc_acceleration(bumper_gap(s.x[b, i - 1], s.x[b, i], length), s.v[b, i - 1],
+                                                  s.v[b, i], s.a[b, i], p)
+
+
 class CACCController(Controller):
     """CACC of Eqs. (3)-(5), one spacing-error memory per AV for the finite-difference variant."""
 
@@ -101,7 +115,26 @@ class CACCController(Controller):
             self._e_prev[ego] = e
         return cacc_command(e, e_dot, v_ego, p)
 
+    def batch_decider(self, slots: int, n_vehicles: int, length: float, dt: float) -> BatchDecider:
+        """With the analytic de/dt :class:`CACCDecider`; the finite difference (per-AV memory), a subclass: per AV."""
+        if type(self) is CACCController and not self.difference:
+            return CACCDecider(slots, n_vehicles, self)
+        return super().batch_decider(slots, n_vehicles, length, dt)
+
     def describe(self) -> dict[str, object]:
         """CACC gains."""
         c = self.cfg.cacc
         return {"name": self.name, "kp": c.kp, "kd": c.kd, "t_hw": c.t_hw, "e_dot": c.e_dot}
+
+
+class CACCDecider(BatchDecider):
+    """CACC (analytic de/dt) for every AV of a batch in one compiled call (:func:`cacc_all`)."""
+
+    def __init__(self, slots: int, n_vehicles: int, proto: CACCController) -> None:
+        super().__init__(slots, n_vehicles)
+        self.p, self.length = proto.p, proto.cfg.vehicle.length
+        self._k = Kernel(cacc_all)
+
+    def decide(self, s: BatchArrays) -> None:
+        """CACC commands of every AV."""
+        self._k(s, self.p, self.length)

@@ -9,6 +9,8 @@ rewards and blend (Eq. 1, with beta of Eq. 2):
 
 The text and Eq. (1) agree on this; Pseudo-code 1 (lines 8-11) swaps the branches, which with beta = 0.5 gives
 the same blend but would use CACC alone when TD3 is better, contradicting the text (paper_readings R15).
+The choice is one formula (:func:`hcfs_command`), called by :meth:`HCFSController.act` and by the batched form
+(:class:`HCFSDecider`: HCFS over the TD3 actor and the analytic CACC for every AV of a batch in one call).
 """
 
 from __future__ import annotations
@@ -20,14 +22,70 @@ import numpy as np
 
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers.base import Controller
-from akhcfs_sumo.controllers.cacc import CACCController
-from akhcfs_sumo.controllers.lookahead import lookahead_params, new_prediction, one_step_rewards
-from akhcfs_sumo.controllers.td3 import TD3Controller
-from akhcfs_sumo.jit import Kernel
-from akhcfs_sumo.vehicles.platoon import HeadPredictor, PlatoonState
+from akhcfs_sumo.controllers.batch_decider import BatchDecider
+from akhcfs_sumo.controllers.batch_sharing import SharingDecider, head_speeds, note_decided, shared_source
+from akhcfs_sumo.controllers.cacc import CACCController, cacc_acceleration
+from akhcfs_sumo.controllers.lookahead import LookaheadParams, lookahead_params, new_prediction, one_step_rewards
+from akhcfs_sumo.controllers.td3 import TD3Controller, td3_action
+from akhcfs_sumo.jit import Kernel, formula
+from akhcfs_sumo.policy import ActorNet
+from akhcfs_sumo.sim.batch_state import BatchArrays
+from akhcfs_sumo.vehicles.platoon import HEAD_MODES, HeadPredictor, PlatoonState, bumper_gap
 
 BETA = 0.5
 """The blending coefficient of Eq. (2) when alpha = 1."""
+
+
+@formula
+def hcfs_command(a_rl: float, a_cacc: float, r_rl: float, r_cacc: float, beta: float) -> float:
+    """Eqs. (1)-(2): the learned action alone if its predicted reward is higher, else the beta-blend [m/s^2]."""
+    if r_rl > r_cacc:  # Eq. (2): alpha = 0 -> beta = 0
+        return a_rl
+    return (1.0 - beta) * a_cacc + beta * a_rl  # Eq. (2): alpha = 1 -> beta = 0.5; Eq. (1) second branch
+
+
+@formula
+def hcfs_all(s: BatchArrays, lp: LookaheadParams, net: ActorNet, work: Any, beta: float, head_mode: int,
+             pred: Any, last: Any, share: bool, no_seeds: Any, done_b: Any, done_hv: Any) -> int:
+    """HCFS (Eqs. 1-2, Pseudo-code 1) over TD3 and CACC for every AV; ``last[b, i]`` = (a_rl, a_cacc, r_rl, r_cacc).
+
+    An HCFS decision reads the ego and the vehicles in front (TD3's state, CACC, the one-step lookahead) and the
+    head's prediction; with ``share`` an AV with exactly the inputs of one decided before in this call gets its
+    decision copied (:mod:`~akhcfs_sumo.controllers.batch_sharing`; ``no_seeds``: zeros, HCFS draws nothing).
+    Returns the number of decisions computed.
+    """
+    obs = np.zeros(5)
+    cand = np.zeros(2)
+    r = np.zeros(2)
+    hv = np.zeros(1)
+    length = lp.platoon.length
+    n_done = np.zeros(done_b.shape[0], dtype=np.int64)
+    computed = 0
+    for b in range(s.active.shape[0]):
+        if not s.active[b]:
+            continue
+        n = s.n_veh[b]
+        for i in range(1, n):
+            if not s.is_av[b, i]:
+                continue
+            head_speeds(s, b, head_mode, lp.platoon.idm.dt, hv)
+            src = shared_source(s, b, i, hv, no_seeds, done_b, done_hv, n_done) if share else -1
+            if src >= 0:
+                s.u[b, i] = s.u[src, i]
+                for f in range(4):
+                    last[b, i, f] = last[src, i, f]
+                continue
+            computed += 1
+            a_rl = td3_action(s, b, i, length, net, work, obs)
+            a_cacc = cacc_acceleration(bumper_gap(s.x[b, i - 1], s.x[b, i], length), s.v[b, i - 1], s.v[b, i],
+                                       s.a[b, i], lp.cacc)
+            cand[0], cand[1] = a_rl, a_cacc
+            one_step_rewards(s.x[b, :n], s.v[b, :n], s.a[b, :n], s.is_av[b, :n], i, hv, cand, lp, pred, r)
+            s.u[b, i] = hcfs_command(a_rl, a_cacc, r[0], r[1], beta)
+            last[b, i, 0], last[b, i, 1], last[b, i, 2], last[b, i, 3] = a_rl, a_cacc, r[0], r[1]
+            if share:
+                note_decided(b, i, hv, done_b, done_hv, n_done)
+    return computed
 
 
 class HCFSController(Controller):
@@ -76,14 +134,43 @@ class HCFSController(Controller):
                       np.array(state.is_av, dtype=np.bool_), ego, np.array(self.head.speeds(state, 1), dtype=f8),
                       self._cand, self._lp, self._pred, self._r)  # Pseudo-code 1, line 4
         r_rl, r_cacc = float(self._r[0]), float(self._r[1])
-        if r_rl > r_cacc:  # Eq. (2): alpha = 0 -> beta = 0
-            a = a_rl
-        else:  # Eq. (2): alpha = 1 -> beta = 0.5; Eq. (1) second branch
-            a = (1.0 - self.beta) * a_cacc + self.beta * a_rl
+        a: float = hcfs_command(a_rl, a_cacc, r_rl, r_cacc, self.beta)
         self.last[ego] = (a_rl, a_cacc, r_rl, r_cacc)
         return a
+
+    def batch_decider(self, slots: int, n_vehicles: int, length: float, dt: float) -> BatchDecider:
+        """Over the exact TD3 controller and the analytic CACC, :class:`HCFSDecider`; otherwise per AV.
+
+        Another learned policy, the finite-difference CACC (per-AV memory) or a subclass run per AV.
+        """
+        if type(self) is HCFSController and type(self.rl) is TD3Controller and not self.cacc.difference:
+            return HCFSDecider(slots, n_vehicles, self)
+        return super().batch_decider(slots, n_vehicles, length, dt)
 
     def describe(self) -> dict[str, Any]:
         """The two base controllers and beta."""
         return {"name": self.name, "beta": self.beta, "rl": self.rl.describe(), "cacc": self.cacc.describe(),
                 "head_prediction": self.cfg.sim.head_prediction}
+
+
+class HCFSDecider(SharingDecider):
+    """HCFS over the TD3 actor and CACC for every AV of a batch in one compiled call (:func:`hcfs_all`)."""
+
+    def __init__(self, slots: int, n_vehicles: int, proto: HCFSController) -> None:
+        super().__init__(slots, n_vehicles, 1)
+        rl = proto.rl
+        assert isinstance(rl, TD3Controller)
+        self.net, self.work, self.beta = rl.policy.net, rl._work, float(proto.beta)
+        self.lp, self.pred = proto._lp, proto._pred
+        self.head_mode = HEAD_MODES.index(proto.cfg.sim.head_prediction)
+        self.last = np.zeros((slots, n_vehicles, 4))
+        self.no_seeds = np.zeros((slots, n_vehicles), dtype=np.uint64)
+        self.computed = 0
+        """of them, the ones computed (the rest were copies of a decision with the same inputs)"""
+        self._k = Kernel(hcfs_all)
+
+    def decide(self, s: BatchArrays) -> None:
+        """HCFS commands of every AV."""
+        self.computed += int(self._k(s, self.lp, self.net, self.work, self.beta, self.head_mode, self.pred,
+                                     self.last, self.share, self.no_seeds, self.done_b, self.done_hv))
+        self._count(s)

@@ -4,9 +4,10 @@ The batch network (``sumo_net/roads.net.xml``) holds 64 copies of the co-simulat
 roads never interact, so each road runs its platoon exactly as the single-road simulation does (same
 insertion, same speed modes, same IDM, same read-back). :func:`run_batch` keeps up to ``slots`` runs going: it
 inserts a run's platoon on a free road, steps every road together (the AV commands of all of them decided in one
-call, :mod:`akhcfs_sumo.controllers.batched`), and when a run ends (event over, step limit, collision) removes
-its vehicles and puts the next run on that road. Every run's :class:`~akhcfs_sumo.sim.run.RunResult` is the same,
-bit for bit, as :func:`~akhcfs_sumo.sim.run.run_event` gives alone (``tests/test_batch.py``).
+call, by the decider of :meth:`~akhcfs_sumo.controllers.base.Controller.batch_decider`), and when a run ends (event
+over, step limit, collision) removes its vehicles and puts the next run on that road. Every run's
+:class:`~akhcfs_sumo.sim.run.RunResult` is the same, bit for bit, as :func:`~akhcfs_sumo.sim.run.run_event` gives
+alone (``tests/test_batch.py``).
 
 State is read with one libsumo call per vehicle and value: measured here, libsumo's subscriptions
 (``getAllSubscriptionResults``) and lane context subscriptions cost more per value than the direct getters,
@@ -33,7 +34,7 @@ import numpy as np
 
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers.base import Controller
-from akhcfs_sumo.controllers.batched import BatchDecider, decider_for
+from akhcfs_sumo.controllers.batch_decider import BatchDecider
 from akhcfs_sumo.data.events import Event
 from akhcfs_sumo.errors import ConfigError, SumoError
 from akhcfs_sumo.jit import Kernel
@@ -228,7 +229,7 @@ def run_batch(jobs: Iterable[Job], make: Callable[[Job], Controller], cfg: Confi
         st = initial_state(float(ev.v[0]), head_start_position(ev, n_f, cfg), sc, cfg)
         ctl = make(job)
         if decider is None:
-            decider = decider_for(ctl, slots, n_max, length, dt)
+            decider = ctl.batch_decider(slots, n_max, length, dt)
         rec_x = np.asarray(ev.x, dtype=float)
         hv = ((rec_x[1:] - rec_x[:-1]) / dt).tolist()  # v_k = (x_{k+1} - x_k) / dt, as PlatoonRun
         sids = roads.insert(b, sc, st.x, st.v)

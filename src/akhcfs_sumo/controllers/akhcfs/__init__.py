@@ -4,7 +4,8 @@ The paper's parts, one file each: the shared lookahead rollouts (``controllers/l
 the Kalman iteration and the blend (:mod:`.kalman`, Pseudo-code 3, Eqs. 16-20), the tree search
 (:mod:`.mcts`, Pseudo-code 4, Eq. 21) and the decision that chains them (:mod:`.decision`). The decision runs
 as one compiled kernel; every choice the paper leaves open is an :class:`~akhcfs_sumo.config.AKHCFSConfig`
-field (paper_readings R20-R23), set in the ``akhcfs`` section of ``controllers/akhcfs.yaml``.
+field (paper_readings R20-R23), set in the ``akhcfs`` section of ``controllers/akhcfs.yaml``. The batched form
+(:class:`AKHCFSDecider`) runs the same decision kernel for every AV of a batch in one call, with the same seeds.
 """
 
 from __future__ import annotations
@@ -18,13 +19,17 @@ import numpy as np
 from akhcfs_sumo.config import AKHCFSConfig, Config, from_dict
 from akhcfs_sumo.controllers.akhcfs.decision import decide, decision_params, new_workspace
 from akhcfs_sumo.controllers.base import Controller
-from akhcfs_sumo.controllers.lookahead import lookahead_params
+from akhcfs_sumo.controllers.batch_decider import BatchDecider, RunController
+from akhcfs_sumo.controllers.batch_sharing import SharingDecider, head_speeds, note_decided, shared_source
+from akhcfs_sumo.controllers.lookahead import LookaheadParams, lookahead_params
 from akhcfs_sumo.controllers.td3 import load_policy
 from akhcfs_sumo.errors import ConfigError
-from akhcfs_sumo.jit import Kernel
-from akhcfs_sumo.vehicles.platoon import HeadPredictor, PlatoonState
+from akhcfs_sumo.jit import Kernel, formula
+from akhcfs_sumo.policy import ActorNet
+from akhcfs_sumo.sim.batch_state import BatchArrays
+from akhcfs_sumo.vehicles.platoon import HEAD_MODES, HeadPredictor, PlatoonState
 
-__all__ = ["AKHCFSController", "mix_seed"]
+__all__ = ["AKHCFSController", "AKHCFSDecider", "mix_seed"]
 
 
 def mix_seed(*parts: int) -> np.uint64:
@@ -35,6 +40,44 @@ def mix_seed(*parts: int) -> np.uint64:
         z = (z ^ (z >> 27)) * 0x94D049BB133111EB & 0xFFFFFFFFFFFFFFFF
         z ^= z >> 31
     return np.uint64(z or 1)
+
+
+@formula
+def akhcfs_all(s: BatchArrays, lp: LookaheadParams, d: Any, net: ActorNet, seeds: Any, head_mode: int, ws: Any,
+               hv: Any, out: Any, share: bool, done_b: Any, done_hv: Any) -> int:
+    """One AK-HCFS decision (Eqs. 16-21) for every AV of every active slot; ``out[b, i]`` = the decision record.
+
+    With ``share``, an AV whose decision inputs are exactly those of an AV already decided in this call
+    (:func:`~akhcfs_sumo.controllers.batch_sharing.same_decision_inputs`: the same event, step, seed and platoon
+    in front, as in two scenarios that differ only behind it) gets a copy of that decision instead of a new
+    search. ``done_b[i, q]`` and
+    ``done_hv[i, q]`` are scratch space (slot and head prediction of the q-th decision searched for ego i).
+    Returns the number of searches run (decisions not copied).
+    """
+    n_done = np.zeros(done_b.shape[0], dtype=np.int64)
+    searched = 0
+    for b in range(s.active.shape[0]):
+        if not s.active[b]:
+            continue
+        n = s.n_veh[b]
+        for i in range(1, n):
+            if not s.is_av[b, i]:
+                continue
+            head_speeds(s, b, head_mode, lp.platoon.idm.dt, hv)
+            src = shared_source(s, b, i, hv, seeds, done_b, done_hv, n_done) if share else -1
+            if src >= 0:
+                for f in range(out.shape[2]):
+                    out[b, i, f] = out[src, i, f]
+                s.u[b, i] = out[b, i, 0]
+                continue
+            decide(s.x[b, :n], s.v[b, :n], s.a[b, :n], s.is_av[b, :n], i, hv, lp, d, net, seeds[b, i], ws)
+            searched += 1
+            for f in range(ws.out.shape[0]):
+                out[b, i, f] = ws.out[f]
+            s.u[b, i] = ws.out[0]
+            if share:
+                note_decided(b, i, hv, done_b, done_hv, n_done)
+    return searched
 
 
 class AKHCFSController(Controller):
@@ -88,8 +131,60 @@ class AKHCFSController(Controller):
             self.decisions.append((state.k, ego, *(float(z) for z in out[1:]), float(out[0])))
         return float(out[0])
 
+    def batch_decider(self, slots: int, n_vehicles: int, length: float, dt: float) -> BatchDecider:
+        """:class:`AKHCFSDecider` (a subclass: per AV)."""
+        if type(self) is AKHCFSController:
+            return AKHCFSDecider(slots, n_vehicles, self)
+        return super().batch_decider(slots, n_vehicles, length, dt)
+
     def describe(self) -> dict[str, Any]:
         """Parameters and the policy used."""
         d = {"name": self.name, "policy": self.policy.path.name, **dataclasses.asdict(self.p)}
         d["r_actions"] = list(self.p.r_actions)
         return d
+
+
+class AKHCFSDecider(SharingDecider):
+    """AK-HCFS decisions of every AV in one compiled call (per-decision seeds as the single-AV controller's)."""
+
+    def __init__(self, slots: int, n_vehicles: int, proto: AKHCFSController) -> None:
+        super().__init__(slots, n_vehicles, proto.p.horizon)
+        self.lp, self.d, self.net, self.ws = proto._lp, proto._d, proto.policy.net, proto._ws
+        self.head_mode = HEAD_MODES.index(proto.cfg.sim.head_prediction)
+        self.trace = bool(proto.p.trace_decisions)
+        self.hv = np.zeros(proto.p.horizon)
+        self.seeds = np.zeros((slots, n_vehicles), dtype=np.uint64)
+        self.out = np.zeros((slots, n_vehicles, proto._ws.out.shape[0]))
+        self.run_seed = [0] * slots
+        self.rows: list[list[tuple[float, ...]]] = [[] for _ in range(slots)]
+        self.searched = 0
+        """of them, the ones searched (the rest were copies of a decision with the same inputs)"""
+        self._k = Kernel(akhcfs_all)
+
+    def start(self, b: int, controller: RunController, scenario: str, cfg: Any, seed: int,
+              head_v_next: list[float]) -> None:
+        """Keep the run's seed; an empty decision trace."""
+        super().start(b, controller, scenario, cfg, seed, head_v_next)
+        self.run_seed[b] = int(seed)
+        self.rows[b] = []
+
+    def decide(self, s: BatchArrays) -> None:
+        """AK-HCFS commands of every AV (and the decision trace when the controller keeps one)."""
+        active = np.flatnonzero(s.active).tolist()
+        for b in active:
+            k, seed = int(s.k[b]), self.run_seed[b]
+            for i in np.flatnonzero(s.is_av[b, :int(s.n_veh[b])]).tolist():
+                self.seeds[b, i] = mix_seed(seed, k, i)
+        self.searched += int(self._k(s, self.lp, self.d, self.net, self.seeds, self.head_mode, self.ws, self.hv,
+                                     self.out, self.share, self.done_b, self.done_hv))
+        self._count(s)
+        if self.trace:
+            for b in active:
+                k = int(s.k[b])
+                for i in np.flatnonzero(s.is_av[b, :int(s.n_veh[b])]).tolist():
+                    o = self.out[b, i]
+                    self.rows[b].append((k, i, *(float(z) for z in o[1:]), float(o[0])))
+
+    def extras(self, b: int) -> dict[str, Any]:
+        """The slot's decision trace (controller option ``trace_decisions``)."""
+        return {"decisions": list(self.rows[b])} if self.rows[b] else {}
