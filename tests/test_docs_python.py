@@ -30,6 +30,18 @@ res = run_event(load_catalogue(DEFAULT_CATALOGUE).subset("test")[0], "HAAA", mak
                 backend=make_backend("model", cfg))
 assert res.steps > 100
 print("my_acc ran", res.steps, "steps")
+# its batched form: the example's own decider, and whole runs batched are the runs alone, bit for bit
+import numpy as np
+from akhcfs_sumo.sim.batch import Job, run_batch
+assert type(make_controller("my_acc", cfg).batch_decider(3, 5, 5.0, 0.1)).__name__ == "MyACCDecider"
+ev = load_catalogue(DEFAULT_CATALOGUE).subset("test")[0]
+batched = list(run_batch([Job(ev, sc, 0, 150) for sc in ("HAAA", "AAAA", "AHAH")],
+                         lambda j: make_controller("my_acc", cfg), cfg, slots=3))
+sumo = make_backend("sumo", cfg)  # one SUMO per process: after the batch
+for job, r in batched:
+    alone = run_event(ev, job.scenario, make_controller("my_acc", cfg), cfg, backend=sumo, max_steps=150)
+    assert r.steps == alone.steps == 150
+    assert all(np.array_equal(getattr(alone.trace, f), getattr(r.trace, f), equal_nan=True) for f in "xvau")
 """,
 }
 
