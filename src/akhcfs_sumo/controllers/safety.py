@@ -1,6 +1,6 @@
 """A safety filter beyond the paper: keep every command from which full braking still avoids the predecessor.
 
-Not part of the paper's algorithm (issue 10 item 4): the paper's AK-HCFS (``akhcfs``) is unchanged; the filtered
+Not part of the paper's algorithm: the paper's AK-HCFS (``akhcfs``) is unchanged; the filtered
 controllers are separate, clearly named ones (``akhcfs_sf``: AK-HCFS with this filter; docs/stress.md).
 
 The filter passes a controller's command ``u`` through unchanged when, after one step with ``u`` (through the lag of
