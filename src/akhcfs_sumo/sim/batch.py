@@ -12,7 +12,7 @@ State is read with one libsumo call per vehicle and value: measured here, libsum
 (``getAllSubscriptionResults``) and lane context subscriptions cost more per value than the direct getters,
 because they build Python dictionaries (benchmarks/RESULTS.md). Only the humans' positions and speeds are read:
 a scripted vehicle (the head, an AV: speed mode 0) moves exactly as set, so its new state is computed as SUMO
-computes it (:func:`~akhcfs_sumo.sim.batch_state.finish_step`); a step whose set speeds leave ``[0, v_max]``
+computes it (:func:`~akhcfs_sumo.sim.batch_step.finish_step`); a step whose set speeds leave ``[0, v_max]``
 (where SUMO would not take them as they are) reads every vehicle. Fuel and CO2 are read for every vehicle.
 
 Those libsumo calls of a step (the speeds set, ``simulationStep``, the reads) go through the C++ extension of
@@ -37,7 +37,7 @@ from akhcfs_sumo.controllers.batched import BatchDecider, decider_for
 from akhcfs_sumo.data.events import Event
 from akhcfs_sumo.errors import ConfigError, SumoError
 from akhcfs_sumo.jit import Kernel
-from akhcfs_sumo.sim.batch_state import BatchArrays, finish_step, new_batch_arrays, prepare_step
+from akhcfs_sumo.sim.batch_step import finish_step, prepare_step
 from akhcfs_sumo.sim.cosim import (
     TYPE_OF,
     check_sumo_config,
@@ -50,7 +50,7 @@ from akhcfs_sumo.sim.cosim import (
 from akhcfs_sumo.sim.fast_step import note_fallback, open_stepper, same_reads
 from akhcfs_sumo.sim.run import RunResult, Trace, check_fits, head_start_position
 from akhcfs_sumo.vehicles.lag import lag_params
-from akhcfs_sumo.vehicles.platoon import initial_state
+from akhcfs_sumo.vehicles.platoon import BatchArrays, initial_state, new_batch_arrays
 
 MAX_SLOTS = 64
 """roads in the batch network"""
@@ -310,7 +310,7 @@ def _python_step(roads: _Roads, layout: Layout, v_next: np.ndarray, emissions: b
                  ) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One step's libsumo calls through SWIG, one by one: the speeds set, the step, the reads (``finish_step``'s).
 
-    ``v_next`` holds the set speeds (:func:`~akhcfs_sumo.sim.batch_state.prepare_step`). Returns whether only the
+    ``v_next`` holds the set speeds (:func:`~akhcfs_sumo.sim.batch_step.prepare_step`). Returns whether only the
     humans were read (every set speed in ``[0, v_max]``), their or everyone's positions and speeds, and every
     vehicle's fuel and CO2 (``empty`` without emissions).
     """
@@ -336,7 +336,7 @@ def _layout(s: BatchArrays, held: list[_Slot | None]) -> Layout:
     """The flat order of one step's libsumo calls over the active slots.
 
     The vehicles whose speed is set (the head and the AVs: ids, slot and vehicle indices into ``s.v_next``), all
-    vehicles and the humans alone, each in the order :func:`~akhcfs_sumo.sim.batch_state.finish_step` reads them.
+    vehicles and the humans alone, each in the order :func:`~akhcfs_sumo.sim.batch_step.finish_step` reads them.
     """
     set_ids: list[str] = []
     set_b: list[int] = []

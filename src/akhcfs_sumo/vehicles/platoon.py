@@ -4,11 +4,14 @@
 as the co-simulation does in SUMO: humans by SUMO's IDM (:mod:`akhcfs_sumo.vehicles.idm`), AVs by the lag of
 Eq. (22) (:mod:`akhcfs_sumo.vehicles.lag`), the head by a given next speed, every position by Euler
 ``x_{k+1} = x_k + dt * v_{k+1}``. The hybrids clone a state and roll it forward with this model for their
-lookahead; ``tests/test_cosim.py`` checks it against SUMO over whole events in every scenario.
+lookahead; ``tests/test_cosim.py`` checks it against SUMO over whole events in every scenario. ``BatchArrays`` is
+the same state as arrays for a batch of platoons (one slot per run, with the run's trace and counters), the form
+the compiled batch step and the batched controllers work on.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -67,6 +70,70 @@ class PlatoonState:
     def as_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x, v, a) as float64 arrays."""
         return np.array(self.x), np.array(self.v), np.array(self.a)
+
+
+class BatchArrays(NamedTuple):
+    """Per-slot state and trace of a batch (B slots, up to NV vehicles each, runs of up to T steps)."""
+
+    x: np.ndarray
+    """positions [m], (B, NV)"""
+    v: np.ndarray
+    """speeds [m/s], (B, NV)"""
+    a: np.ndarray
+    """performed accelerations (AVs: the lag state) [m/s^2], (B, NV)"""
+    is_av: np.ndarray
+    """AV flags, (B, NV) bool"""
+    n_veh: np.ndarray
+    """vehicles of the slot's platoon (head included), (B,) int64"""
+    k: np.ndarray
+    """the slot's step index, (B,) int64"""
+    end: np.ndarray
+    """the slot's last step (the event's steps or max_steps), (B,) int64"""
+    n_head: np.ndarray
+    """recorded head speeds of the slot's event, (B,) int64"""
+    active: np.ndarray
+    """slot holds a running run, (B,) bool"""
+    u: np.ndarray
+    """the AV commands of this step (NaN for other vehicles), (B, NV)"""
+    v_next: np.ndarray
+    """next speeds of the head and the AVs, (B, NV)"""
+    a_next: np.ndarray
+    """next lag states of the AVs, (B, NV)"""
+    head_v: np.ndarray
+    """the head's replayed next speeds ``(x_{k+1} - x_k) / dt``, (B, T)"""
+    n_nonfinite: np.ndarray
+    """non-finite commands so far, (B,) int64"""
+    n_clipped: np.ndarray
+    """commands outside +-a_bound so far, (B,) int64"""
+    gap_hit: np.ndarray
+    """follower index of this step's bumper-gap contact (0: none), (B,) int64"""
+    fuel: np.ndarray
+    """SUMO's fuel [mg] per vehicle since the run started, (B, NV)"""
+    co2: np.ndarray
+    """SUMO's CO2 [mg] per vehicle since the run started, (B, NV)"""
+    tx: np.ndarray
+    """trace of x, (B, T + 1, NV)"""
+    tv: np.ndarray
+    """trace of v, (B, T + 1, NV)"""
+    ta: np.ndarray
+    """trace of a, (B, T + 1, NV)"""
+    tu: np.ndarray
+    """trace of the commands, (B, T, NV)"""
+
+
+def new_batch_arrays(slots: int, n_vehicles: int, max_steps: int) -> BatchArrays:
+    """Zeroed :class:`BatchArrays` for ``slots`` runs of up to ``n_vehicles`` vehicles and ``max_steps`` steps."""
+    B, NV, T = slots, n_vehicles, max_steps
+
+    def f(*shape: int) -> np.ndarray:
+        return np.zeros(shape, dtype=np.float64)
+
+    def i() -> np.ndarray:
+        return np.zeros(B, dtype=np.int64)
+
+    return BatchArrays(f(B, NV), f(B, NV), f(B, NV), np.zeros((B, NV), dtype=np.bool_), i(), i(), i(), i(),
+                       np.zeros(B, dtype=np.bool_), np.full((B, NV), math.nan), f(B, NV), f(B, NV), f(B, T), i(),
+                       i(), i(), f(B, NV), f(B, NV), f(B, T + 1, NV), f(B, T + 1, NV), f(B, T + 1, NV), f(B, T, NV))
 
 
 def scenario_is_av(scenario: str) -> tuple[bool, ...]:
