@@ -17,9 +17,10 @@ import pandas as pd
 import pytest
 
 from akhcfs_sumo.cli import main
+from akhcfs_sumo.stats import EventBootstrap, controller_row, rescue_row
 from akhcfs_sumo.study.plan import PEER_RULE, StudySettings, at_least_as_good, snapshots, train_config, training_specs
 from akhcfs_sumo.study.render import overall_text
-from akhcfs_sumo.study.stats import EventBootstrap, check_tables, controller_row, peer_tests, rescue_row
+from akhcfs_sumo.study.stats import check_tables, peer_tests
 from akhcfs_sumo.study.verdict import CLAIMS, OVERALL, check_verdict
 
 

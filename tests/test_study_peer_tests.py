@@ -8,9 +8,10 @@ import math
 import numpy as np
 import pandas as pd
 
-from akhcfs_sumo.study import stats
+from akhcfs_sumo import stats
+from akhcfs_sumo.stats import permutation_p
 from akhcfs_sumo.study.render import peer_test_lines
-from akhcfs_sumo.study.stats import PEER_TEST_MEASURES, peer_tests, permutation_p
+from akhcfs_sumo.study.stats import PEER_TEST_MEASURES, peer_tests
 
 
 def brute_force_p(a: list[float], b: list[float]) -> float:

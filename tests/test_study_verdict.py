@@ -13,8 +13,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from akhcfs_sumo.stats import EventBootstrap, paired_metric_row, rescue_row
 from akhcfs_sumo.study.render import study_markdown, verdict_cell, verdict_lines
-from akhcfs_sumo.study.stats import EventBootstrap, paired_metric_row, rescue_row
 from akhcfs_sumo.study.verdict import (
     CLAIMS,
     COLUMNS,

@@ -3,6 +3,15 @@
 from __future__ import annotations
 
 
+def one_line(text: object, limit: int | None = None) -> str:
+    """``text`` (a message, an exception) on one line: every run of whitespace one space, at most ``limit`` characters.
+
+    A text cut at ``limit`` ends in ``...`` (``limit`` counts them).
+    """
+    s = " ".join(str(text).split())
+    return s if limit is None or len(s) <= limit else s[: limit - 3] + "..."
+
+
 class UserError(Exception):
     """Base class of every error caused by input (data, config, arguments, files); CLI exit status 2."""
 

@@ -37,7 +37,7 @@ from akhcfs_sumo.controllers import make_controller
 from akhcfs_sumo.controllers.akhcfs.decision import DECISION_FIELDS
 from akhcfs_sumo.controllers.hcfs import HCFSController
 from akhcfs_sumo.data.events import Event
-from akhcfs_sumo.errors import DataError, UserError
+from akhcfs_sumo.errors import DataError, UserError, one_line
 from akhcfs_sumo.io import atomic_write_bytes
 from akhcfs_sumo.mdp import jerk
 from akhcfs_sumo.sim.backend import Backend, make_backend
@@ -207,7 +207,7 @@ def read_trajectory(path: str | Path) -> pd.DataFrame:
     try:
         df = pd.read_parquet(p) if p.suffix.lower() == ".parquet" else pd.read_csv(p, low_memory=False)
     except Exception as exc:  # pandas and pyarrow raise many types
-        raise DataError(f"{p}: unreadable as a trajectory ({' '.join(str(exc).split())})") from None
+        raise DataError(f"{p}: unreadable as a trajectory ({one_line(exc)})") from None
     if missing := [c for c in REQUIRED_COLUMNS if c not in df.columns]:
         what = "" if len(missing) == len(REQUIRED_COLUMNS) else f"missing {', '.join(missing)}; "
         raise DataError(f"{p}: not a trajectory written by `akhcfs plot --csv` ({what}it needs the columns "

@@ -25,7 +25,7 @@ import pandas as pd
 
 from akhcfs_sumo.data import dedup, extract, ngsim, smoothing, sources, split, validate
 from akhcfs_sumo.data.events import EVENTS_CSV, Catalogue, Event, load_catalogue, save_catalogue
-from akhcfs_sumo.errors import DataError
+from akhcfs_sumo.errors import DataError, one_line
 from akhcfs_sumo.paths import CATALOGUES, DEFAULT_CATALOGUE
 
 BUILD_FORMAT = 1
@@ -207,10 +207,6 @@ def finish_catalogue(events: Sequence[Event], split_of: dict[str, str], manifest
     return cat
 
 
-def _one_line(text: object) -> str:
-    return " ".join(str(text).split())
-
-
 UNUSED_EVENT_CSV_COLUMNS = ("follower_v0", "follower_gap0")
 """Columns a per-event CSV may not have: the simulation never uses a recorded follower state (paper_readings R27)."""
 
@@ -239,7 +235,7 @@ def _read_event_csv(path: Path, on_implausible: str, min_duration: float,
     try:
         df = pd.read_csv(path, dtype={"event_id": str, "source": str}, compression="infer", encoding="utf-8-sig")
     except Exception as exc:
-        raise DataError(f"{path}: cannot parse as a per-event CSV ({_one_line(exc)})") from None
+        raise DataError(f"{path}: cannot parse as a per-event CSV ({one_line(exc)})") from None
     df.columns = [str(c).strip().lower() for c in df.columns]
     if missing := [c for c in EVENT_CSV_COLUMNS if c not in df.columns]:
         raise DataError(f"{path}: missing column(s) {', '.join(missing)} of the per-event CSV "
@@ -315,7 +311,7 @@ def _first_line(path: Path) -> str:
         with opener(path, "rt", encoding="utf-8-sig", errors="replace") as f:
             return str(f.readline())
     except (OSError, EOFError) as exc:
-        raise DataError(f"{path}: cannot read ({_one_line(exc)})") from None
+        raise DataError(f"{path}: cannot read ({one_line(exc)})") from None
 
 
 def _csv_header(path: Path) -> list[str]:
@@ -336,7 +332,7 @@ def _csv_kind(path: Path) -> str:
         return "ngsim"
     first = _first_line(path)
     sep = "; its header is separated by ';', write it with ',' separators" if ";" in first else ""
-    shown = _one_line(first)[:80]
+    shown = one_line(first)[:80]
     raise DataError(f"{path}: neither a per-event CSV (needs columns {', '.join(EVENT_CSV_COLUMNS)}[, a] in SI; "
                     f"missing {', '.join(c for c in EVENT_CSV_COLUMNS if c not in header)}) nor an NGSIM trajectory "
                     f"file (needs columns {', '.join(ngsim.REQUIRED_COLUMNS)} in feet; missing NGSIM column(s) "

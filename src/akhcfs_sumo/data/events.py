@@ -28,7 +28,7 @@ import numpy as np
 import pandas as pd
 
 from akhcfs_sumo.data import validate
-from akhcfs_sumo.errors import DataError
+from akhcfs_sumo.errors import DataError, one_line
 from akhcfs_sumo.io import atomic_write_bytes
 
 DT_NGSIM = 0.1
@@ -241,10 +241,6 @@ def save_catalogue(cat: Catalogue, folder: str | Path) -> None:
     atomic_write_bytes(folder / MANIFEST_JSON, (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode())
 
 
-def _one_line(text: object) -> str:
-    return " ".join(str(text).split())
-
-
 def load_catalogue(folder: str | Path, *, on_implausible: str = "refuse",
                    min_duration: float = validate.MIN_DURATION_S,
                    bounds: validate.Bounds | None = None) -> Catalogue:
@@ -273,7 +269,7 @@ def load_catalogue(folder: str | Path, *, on_implausible: str = "refuse",
                          keep_default_na=False, na_values={"follower_v0": ["", "nan", "NaN"],
                                                            "follower_gap0": ["", "nan", "NaN"]})
     except Exception as exc:  # pandas raises many types
-        raise DataError(f"catalogue {folder / EVENTS_CSV}: unreadable ({_one_line(exc)})") from None
+        raise DataError(f"catalogue {folder / EVENTS_CSV}: unreadable ({one_line(exc)})") from None
     need = {"event_id", "source", "n_samples", "dt"}
     if missing := need - set(df.columns):
         raise DataError(f"catalogue {folder / EVENTS_CSV}: missing column(s) {sorted(missing)}")
@@ -281,7 +277,7 @@ def load_catalogue(folder: str | Path, *, on_implausible: str = "refuse",
         with np.load(folder / LEADER_NPZ, allow_pickle=False) as z:
             arrs = {k: np.asarray(z[k]) for k in ("x", "v", "a", "offsets")}
     except Exception as exc:
-        raise DataError(f"catalogue {folder / LEADER_NPZ}: unreadable or incomplete ({_one_line(exc)})") from None
+        raise DataError(f"catalogue {folder / LEADER_NPZ}: unreadable or incomplete ({one_line(exc)})") from None
     off = arrs["offsets"]
     n_tot = arrs["x"].shape[0]
     if (off.ndim != 1 or off.shape != (len(df) + 1,) or off.dtype.kind not in "iu" or off[0] != 0
@@ -300,7 +296,7 @@ def load_catalogue(folder: str | Path, *, on_implausible: str = "refuse",
             gap0 = float(getattr(row, "follower_gap0", math.nan))
         except (TypeError, ValueError) as exc:
             raise DataError(f"catalogue {folder / EVENTS_CSV}: event {row.event_id}: bad index row "
-                            f"({_one_line(exc)})") from None
+                            f"({one_line(exc)})") from None
         if not isinstance(meta, dict):
             raise DataError(f"catalogue {folder / EVENTS_CSV}: event {row.event_id}: meta is not a JSON object")
         if t - s != n_idx:
@@ -319,7 +315,7 @@ def load_catalogue(folder: str | Path, *, on_implausible: str = "refuse",
         try:
             sp = pd.read_csv(folder / SPLIT_CSV, dtype=str, keep_default_na=False)
         except Exception as exc:
-            raise DataError(f"{folder / SPLIT_CSV}: unreadable ({_one_line(exc)})") from None
+            raise DataError(f"{folder / SPLIT_CSV}: unreadable ({one_line(exc)})") from None
         if not {"event_id", "split"} <= set(sp.columns):
             raise DataError(f"{folder / SPLIT_CSV}: needs columns event_id, split")
         split = dict(zip(sp["event_id"], sp["split"], strict=True))
@@ -333,7 +329,7 @@ def load_catalogue(folder: str | Path, *, on_implausible: str = "refuse",
         try:
             manifest = json.loads((folder / MANIFEST_JSON).read_text())
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise DataError(f"{folder / MANIFEST_JSON}: not valid JSON ({_one_line(exc)})") from None
+            raise DataError(f"{folder / MANIFEST_JSON}: not valid JSON ({one_line(exc)})") from None
         if not isinstance(manifest, dict):
             raise DataError(f"{folder / MANIFEST_JSON}: not a JSON object")
     try:

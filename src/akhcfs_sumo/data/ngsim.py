@@ -39,7 +39,7 @@ import scipy.io
 
 from akhcfs_sumo.data.events import DT_NGSIM
 from akhcfs_sumo.data.smoothing import gradient_per_run
-from akhcfs_sumo.errors import DataError
+from akhcfs_sumo.errors import DataError, one_line
 
 FT = 0.3048
 """Metres per foot (exact)."""
@@ -83,11 +83,6 @@ TABLE_COLUMNS: tuple[str, ...] = ("vehicle", "frame", "y", "v", "a", "lane", "pr
 _ALIASES = {c.lower(): c for c in NGSIM_COLUMNS}
 
 
-def _one_line(text: object) -> str:
-    """Collapse an exception text onto one line."""
-    return " ".join(str(text).split())
-
-
 def _file_stem(path: Path) -> str:
     """File name without ``.gz`` and the data extension (``trajectories-0750am-0805am.txt.gz`` -> ``...-0805am``)."""
     name = path.name
@@ -119,7 +114,7 @@ def _read_text_frame(path: Path) -> pd.DataFrame:
             while first and not first.strip():
                 first = f.readline()
     except (OSError, EOFError) as exc:
-        raise DataError(f"{path}: cannot read ({_one_line(exc)})") from None
+        raise DataError(f"{path}: cannot read ({one_line(exc)})") from None
     if not first.strip():
         raise DataError(f"{path}: file is empty")
     sep = "," if "," in first else r"\s+"
@@ -129,7 +124,7 @@ def _read_text_frame(path: Path) -> pd.DataFrame:
         df = pd.read_csv(path, sep=sep, header=0 if has_header else None, compression="infer", low_memory=False,
                          encoding="utf-8-sig")
     except Exception as exc:  # pandas raises many exception types for malformed text
-        raise DataError(f"{path}: cannot parse as an NGSIM trajectory file ({_one_line(exc)})") from None
+        raise DataError(f"{path}: cannot parse as an NGSIM trajectory file ({one_line(exc)})") from None
     if has_header:
         df.columns = [str(c).strip() for c in df.columns]
     else:
@@ -145,7 +140,7 @@ def _read_mat_frame(path: Path) -> pd.DataFrame:
     try:
         mat = scipy.io.loadmat(path)
     except Exception as exc:
-        raise DataError(f"{path}: cannot read as a MATLAB .mat file ({_one_line(exc)})") from None
+        raise DataError(f"{path}: cannot read as a MATLAB .mat file ({one_line(exc)})") from None
     candidates = [k for k, v in mat.items() if not k.startswith("__") and isinstance(v, np.ndarray)
                   and v.ndim == 2 and v.shape[1] == len(NGSIM_COLUMNS) and v.dtype.kind in "fiu"]
     if not candidates:

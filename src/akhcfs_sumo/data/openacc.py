@@ -35,7 +35,7 @@ import pandas as pd
 from akhcfs_sumo.data import split, validate
 from akhcfs_sumo.data.build import finish_catalogue, input_entry
 from akhcfs_sumo.data.events import LEADER_NPZ, MANIFEST_JSON, Catalogue, Event, _npz_bytes
-from akhcfs_sumo.errors import DataError
+from akhcfs_sumo.errors import DataError, one_line
 from akhcfs_sumo.io import atomic_write_bytes
 
 OPENACC_DIR = "openacc_astazero"
@@ -146,7 +146,7 @@ def read_manifest(root: Path) -> pd.DataFrame:
     try:
         df = pd.read_csv(path, dtype=str, keep_default_na=False)
     except Exception as exc:
-        raise DataError(f"{path}: unreadable ({' '.join(str(exc).split())})") from None
+        raise DataError(f"{path}: unreadable ({one_line(exc)})") from None
     if missing := [c for c in MANIFEST_COLUMNS if c not in df.columns]:
         raise DataError(f"{path}: missing column(s) {', '.join(missing)}")
     df["follower_position"] = pd.to_numeric(df["follower_position"], errors="coerce")
@@ -167,7 +167,7 @@ def _read_pair(path: Path) -> pd.DataFrame:
     try:
         df = pd.read_csv(path)
     except Exception as exc:
-        raise DataError(f"{path}: unreadable ({' '.join(str(exc).split())})") from None
+        raise DataError(f"{path}: unreadable ({one_line(exc)})") from None
     if missing := [c for c in PAIR_COLUMNS if c not in df.columns]:
         raise DataError(f"{path}: missing column(s) {', '.join(missing)}")
     values: pd.DataFrame = df[list(PAIR_COLUMNS)].apply(pd.to_numeric, errors="coerce")
@@ -396,7 +396,7 @@ def load_reference(folder: Path, cat: Sequence[Event]) -> Reference:
             lead_off = np.asarray(z["offsets"])
         followers = pd.read_csv(folder / FOLLOWERS_CSV, dtype={"run": str, "pair_id": str})
     except Exception as exc:
-        raise DataError(f"catalogue {folder}: unreadable recorded followers ({' '.join(str(exc).split())})") from None
+        raise DataError(f"catalogue {folder}: unreadable recorded followers ({one_line(exc)})") from None
     off = arrs["offsets"]
     n = int(off[-1]) if off.size else -1
     if (not np.array_equal(off, lead_off) or len(off) != len(cat) + 1

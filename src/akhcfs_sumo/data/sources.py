@@ -34,7 +34,7 @@ import scipy.io
 
 from akhcfs_sumo.data import extract, ngsim
 from akhcfs_sumo.data.events import DT_NGSIM, Event
-from akhcfs_sumo.errors import DataError
+from akhcfs_sumo.errors import DataError, one_line
 
 FT = ngsim.FT
 
@@ -58,10 +58,6 @@ _EMD_COLUMNS = ("pair_id", "vehicle_id", "frame_id", "local_y", "v_length", "v_c
 _TERYZH_COLUMNS = ("t", "x_follower", "v_follower", "x_leader", "v_leader", "a_leader", "leader_length",
                    "spacing")
 _TERYZH_NAME = re.compile(r"_f(\d+)_l(\d+)_(\d+)\.csv$")
-
-
-def _one_line(text: object) -> str:
-    return " ".join(str(text).split())
 
 
 def _label(path: Path) -> str:
@@ -117,7 +113,7 @@ def _read_csv(path: Path, **kw: Any) -> pd.DataFrame:
     except FileNotFoundError:
         raise DataError(f"{path}: no such file") from None
     except Exception as exc:
-        raise DataError(f"{path}: cannot parse as CSV ({_one_line(exc)})") from None
+        raise DataError(f"{path}: cannot parse as CSV ({one_line(exc)})") from None
 
 
 def read_emd(path: str | Path, *, min_duration: float = extract.DEFAULT_MIN_DURATION_S) -> list[Event]:
@@ -285,7 +281,7 @@ def read_zhu_mat(path: str | Path, *, min_duration: float = extract.DEFAULT_MIN_
     try:
         mat = scipy.io.loadmat(path)
     except Exception as exc:
-        raise DataError(f"{path}: cannot read as a MATLAB .mat file ({_one_line(exc)})") from None
+        raise DataError(f"{path}: cannot read as a MATLAB .mat file ({one_line(exc)})") from None
     if "validationData" not in mat:
         raise DataError(f"{path}: no variable validationData (have: "
                         f"{sorted(k for k in mat if not k.startswith('__'))})")
@@ -311,7 +307,7 @@ def read_transfollower(path: str | Path, *, allow_gpl_pickle: bool = False,
     try:
         arr = np.load(path, allow_pickle=True)
     except Exception as exc:
-        raise DataError(f"{path}: cannot read as a numpy .npy file ({_one_line(exc)})") from None
+        raise DataError(f"{path}: cannot read as a numpy .npy file ({one_line(exc)})") from None
     stem = path.stem.replace("TransFollower_", "")
     return _zhu_events(list(np.asarray(arr, dtype=object).ravel()), path, f"zhu_tf:{stem}", "zhu_tf",
                        min_duration, {"licence": "GPL-3.0 (repository licence)"})

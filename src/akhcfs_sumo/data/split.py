@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from akhcfs_sumo.errors import DataError
+from akhcfs_sumo.errors import DataError, one_line
 
 PAPER_TRAIN = 1064
 PAPER_TEST = 456
@@ -96,7 +96,7 @@ def read_split_csv(path: str | Path) -> dict[str, str]:
     try:
         df = pd.read_csv(path, dtype=str, keep_default_na=False)
     except Exception as exc:
-        raise DataError(f"{path}: unreadable split file ({' '.join(str(exc).split())})") from None
+        raise DataError(f"{path}: unreadable split file ({one_line(exc)})") from None
     if not {"event_id", "split"} <= set(df.columns):
         raise DataError(f"{path}: a split file needs the columns event_id, split")
     if df["event_id"].duplicated().any():

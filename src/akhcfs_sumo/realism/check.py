@@ -24,7 +24,7 @@ from akhcfs_sumo.controllers.base import Controller
 from akhcfs_sumo.controllers.registry import make_controller
 from akhcfs_sumo.data.events import Catalogue
 from akhcfs_sumo.data.openacc import N_FOLLOWERS, Reference
-from akhcfs_sumo.errors import UserError
+from akhcfs_sumo.errors import UserError, one_line
 from akhcfs_sumo.realism.replay import HUMAN, pair_sums, platoon_sums, pooled, replay_pair, replay_platoon
 from akhcfs_sumo.vehicles.platoon import PlatoonState
 
@@ -116,7 +116,7 @@ def model_configs(controllers: Sequence[str]) -> tuple[list[str], dict[str, Conf
             cfgs[c] = build_config(c)
             make_controller(c, cfgs[c])
         except Exception as exc:
-            raise UserError(f"--controllers {c}: {' '.join(str(exc).split())}") from None
+            raise UserError(f"--controllers {c}: {one_line(exc)}") from None
     names = [HUMAN, *controllers]
     if "cacc" in controllers:
         names.insert(names.index("cacc") + 1, MATCHED)

@@ -22,11 +22,11 @@ from akhcfs_sumo.config import build_config
 from akhcfs_sumo.data.events import Catalogue
 from akhcfs_sumo.data.openacc import Reference
 from akhcfs_sumo.io import atomic_write_text
+from akhcfs_sumo.markdown import md_table
 from akhcfs_sumo.provenance import code_version
 from akhcfs_sumo.realism.check import GROUPS, MATCHED, CheckResult, group_rows, model_configs, model_setup, run_check
 from akhcfs_sumo.realism.replay import HUMAN, replay_pair
 from akhcfs_sumo.report.paper import name_of
-from akhcfs_sumo.report.render import md_table
 
 LABELS = {HUMAN: "SUMO IDM", MATCHED: "CACC at the real time gap"}
 """Table names of the models that are not controllers."""

@@ -47,12 +47,12 @@ from akhcfs_sumo.report.paper import (
     name_of,
 )
 from akhcfs_sumo.report.reasons import HAND_NOTES, reasons
-from akhcfs_sumo.report.render import ReportData, md_table, render
+from akhcfs_sumo.report.render import ReportData, render
 from akhcfs_sumo.report.summary import CRITERIA, ranked, summary_lines
 from akhcfs_sumo.report.tables import choose_case1, five_numbers
 
 __all__ = [
     "CRITERIA", "DISPLAY", "HAND_NOTES", "METRICS", "PAPER_COLLISIONS", "PAPER_STATS", "PAPER_STEPS_PER_CONTROLLER",
     "STAT_NAMES", "ReportData", "ReportFacts", "build_report", "check_claims", "choose_case1", "differences",
-    "five_numbers", "gather_facts", "md_table", "name_of", "ranked", "reasons", "render", "summary_lines",
+    "five_numbers", "gather_facts", "name_of", "ranked", "reasons", "render", "summary_lines",
 ]

@@ -11,12 +11,12 @@ events, then what ran, the stress section and the provenance.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from akhcfs_sumo.markdown import cell, md_table
 from akhcfs_sumo.provenance import code_version
 from akhcfs_sumo.report.differences import differences
 from akhcfs_sumo.report.facts import ReportFacts
@@ -73,33 +73,6 @@ class ReportData:
     differences end without their reasons)"""
     rendered_by: str | None = None
     """the code version that renders the report (None: :func:`~akhcfs_sumo.provenance.code_version` now)"""
-
-
-def _f(v: Any, nd: int = 4) -> str:
-    """Format a number for a table (``-`` for missing)."""
-    if v is None:
-        return "-"
-    if isinstance(v, (bool,)):
-        return "yes" if v else "no"
-    if isinstance(v, (int,)) and not isinstance(v, bool):
-        return str(v)
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        return str(v)
-    if math.isnan(x):
-        return "-"
-    if float(x).is_integer() and abs(x) < 1e12 and nd == 0:
-        return str(int(x))
-    return f"{x:.{nd}f}"
-
-
-def md_table(header: Sequence[str], rows: Sequence[Sequence[Any]], nd: int = 4) -> str:
-    """A Markdown table; numbers with ``nd`` decimals (integers as they are)."""
-    out = ["| " + " | ".join(str(h) for h in header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    for r in rows:
-        out.append("| " + " | ".join(v if isinstance(v, str) else _f(v, nd) for v in r) + " |")
-    return "\n".join(out)
 
 
 def _rel(p: Path, base: Path) -> str:
@@ -302,9 +275,9 @@ def _case1(rd: ReportData) -> list[str]:
               + note, ""]
         if case1_detail:
             d = case1_detail.get(name_of(who), {})
-            L += [f"One step before the contact (timestep {d.get('step')}): clear distance {_f(d.get('gap'))} m, "
-                  f"front vehicle {_f(d.get('v_front'))} m/s, ego {_f(d.get('v_ego'))} m/s, ego acceleration "
-                  f"{_f(d.get('a_ego'))} m/s^2. "
+            L += [f"One step before the contact (timestep {d.get('step')}): clear distance {cell(d.get('gap'))} m, "
+                  f"front vehicle {cell(d.get('v_front'))} m/s, ego {cell(d.get('v_ego'))} m/s, ego acceleration "
+                  f"{cell(d.get('a_ego'))} m/s^2. "
                   + (f"Full braking (-a_bound through the lag) from the actual state would still have avoided the "
                      f"contact up to timestep {case1_detail['last_avoidable_step']}; from the next timestep on it "
                      "was unavoidable."
@@ -314,11 +287,11 @@ def _case1(rd: ReportData) -> list[str]:
             if partner and name_of(partner) in case1_detail:
                 p = case1_detail[name_of(partner)]
                 comp = case1.get("companion") or {}
-                L += [f"{name_of(partner)} at the same timesteps: clear distance {_f(p.get('gap'))} m, front "
-                      f"{_f(p.get('v_front'))} m/s, ego {_f(p.get('v_ego'))} m/s, acceleration {_f(p.get('a_ego'))} "
-                      f"m/s^2; " + ("it collides too in this window." if truthy(comp.get("collision")) and
-                                    int(comp.get("collision_step", -1)) <= int(r["collision_step"])
-                                    else "no collision."), ""]
+                L += [f"{name_of(partner)} at the same timesteps: clear distance {cell(p.get('gap'))} m, front "
+                      f"{cell(p.get('v_front'))} m/s, ego {cell(p.get('v_ego'))} m/s, acceleration "
+                      f"{cell(p.get('a_ego'))} m/s^2; "
+                      + ("it collides too in this window." if truthy(comp.get("collision")) and
+                         int(comp.get("collision_step", -1)) <= int(r["collision_step"]) else "no collision."), ""]
             L += _img(rd, "fig12",
                       f"Fig. 12. Clear distance, speed and acceleration around the collision of {name_of(who)} "
                       f"(left) and of {name_of(partner) if partner else '-'} (right) at the same timesteps; dashed: "
@@ -370,8 +343,8 @@ def _string_stability(rd: ReportData) -> list[str]:
                      *[ss["by_position"][c][p]["share_l2_above_1"] for c in ctl]] for p in ss["positions"]], 3), "",
           "By kind of the vehicle (A: AV, H: human driver), median ratio (share > 1):", "",
           md_table(["kind", *[name_of(c) for c in ctl]],
-                   [[k, *[f"{_f(ss['by_kind'][c][k]['median_l2'], 3)} "
-                          f"({_f(ss['by_kind'][c][k]['share_l2_above_1'], 2)})" for c in ctl]] for k in ("A", "H")]),
+                   [[k, *[f"{cell(ss['by_kind'][c][k]['median_l2'], 3)} "
+                          f"({cell(ss['by_kind'][c][k]['share_l2_above_1'], 2)})" for c in ctl]] for k in ("A", "H")]),
           "",
           "Per scenario, median over events of the platoon ratio ||v_last - mean|| / ||v_head - mean||:", "",
           md_table(["scenario", *[name_of(c) for c in ctl]], [[sc, *[ss["by_scenario"][c][sc] for c in ctl]]

@@ -3,7 +3,7 @@
 :func:`compare_sites` reads the sweep folders of two or more evaluations (``akhcfs evaluate``) and writes one
 markdown page: per site the recorded events (count, duration, the leader's speeds), and per controller the runs,
 the collisions and the AV metrics (mean TTC in 0-2.7 s, mean |jerk|, mean speed), each with its 95 % bootstrap
-interval over the site's events (:class:`akhcfs_sumo.study.stats.EventBootstrap`; the same resampling rule as the
+interval over the site's events (:class:`akhcfs_sumo.stats.EventBootstrap`; the same resampling rule as the
 study), and the same for the human drivers. Only recorded events count (stress events are left out). Every number
 is computed from the sweeps' ``runs.csv`` / ``results.csv``; the page says which code version wrote each sweep.
 """
@@ -18,10 +18,10 @@ from typing import Any
 import numpy as np
 
 from akhcfs_sumo.io import atomic_write_text
+from akhcfs_sumo.markdown import md_table
 from akhcfs_sumo.report.paper import name_of
-from akhcfs_sumo.report.render import md_table
 from akhcfs_sumo.report.tables import split_sets
-from akhcfs_sumo.study.stats import METRICS, EventBootstrap, controller_row
+from akhcfs_sumo.stats import METRICS, EventBootstrap, controller_row
 from akhcfs_sumo.sweep.results import load_tables
 
 

@@ -7,12 +7,12 @@ compares the hybrids with TD3 run by run. docs/study.md describes the outputs an
 
 Modules, in the order the study runs: :mod:`~akhcfs_sumo.study.plan` (settings, trainings, the policy
 selection), :mod:`~akhcfs_sumo.study.training`, :mod:`~akhcfs_sumo.study.evaluation` (the sweeps),
-:mod:`~akhcfs_sumo.study.stats` (bootstrap, paired comparison), :mod:`~akhcfs_sumo.study.render` (page and
+:mod:`~akhcfs_sumo.study.stats` (the tables, from :mod:`akhcfs_sumo.stats`), :mod:`~akhcfs_sumo.study.render` (page and
 figure) and :mod:`~akhcfs_sumo.study.runner` (:func:`run_study`, resumable).
 """
 
 from akhcfs_sumo.study.plan import StudySettings, TrainingSpec, training_specs
 from akhcfs_sumo.study.runner import run_study
-from akhcfs_sumo.study.stats import EventBootstrap, check_tables
+from akhcfs_sumo.study.stats import check_tables
 
-__all__ = ["EventBootstrap", "StudySettings", "TrainingSpec", "check_tables", "run_study", "training_specs"]
+__all__ = ["StudySettings", "TrainingSpec", "check_tables", "run_study", "training_specs"]

@@ -18,9 +18,10 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from akhcfs_sumo.io import atomic_write_bytes
-from akhcfs_sumo.report.render import md_table
+from akhcfs_sumo.markdown import md_table
+from akhcfs_sumo.stats import BOOT_SEED, METRICS, N_BOOT
 from akhcfs_sumo.study.plan import PEER_KINDS, PEER_RULE, PEER_TEST_RULE
-from akhcfs_sumo.study.stats import BOOT_SEED, HYBRIDS, METRICS, N_BOOT, PEER_TEST_ALPHA, PEER_TEST_MEASURES
+from akhcfs_sumo.study.stats import HYBRIDS, PEER_TEST_ALPHA, PEER_TEST_MEASURES
 from akhcfs_sumo.study.verdict import COLLISIONS, OVERALL, RULES
 
 NAMES = {"td3": "TD3", "hcfs": "HCFS", "akhcfs": "AK-HCFS", "cacc": "CACC"}

@@ -32,6 +32,7 @@ from akhcfs_sumo.errors import UserError
 from akhcfs_sumo.io import atomic_write_json, atomic_write_text
 from akhcfs_sumo.provenance import check_clean_for_committed, code_version, now_iso
 from akhcfs_sumo.sim.batch import DEFAULT_SLOTS
+from akhcfs_sumo.stats import EventBootstrap, controller_row
 from akhcfs_sumo.study.evaluation import evaluate_cacc, evaluate_policy, policy_controllers
 from akhcfs_sumo.study.plan import (
     CACC_RUNS,
@@ -48,7 +49,7 @@ from akhcfs_sumo.study.plan import (
     weights_hash,
 )
 from akhcfs_sumo.study.render import FIGURE, draw_figure, study_markdown
-from akhcfs_sumo.study.stats import EventBootstrap, check_tables, controller_row, peer_tests, policy_tables
+from akhcfs_sumo.study.stats import check_tables, peer_tests, policy_tables
 from akhcfs_sumo.study.training import run_trainings
 from akhcfs_sumo.study.verdict import check_verdict, policy_evidence, verdict_table
 from akhcfs_sumo.sweep import load_tables, select_events

@@ -8,9 +8,9 @@ the spectrum by :func:`overall_verdict`. The rules are the constants :data:`COLL
 :data:`COMFORT_RULE`, :data:`EFFICIENCY_RULE` and :data:`OVERALL_RULE`, printed verbatim on the study page above
 the table; they were fixed before the full study was run, and the functions implement exactly their text.
 
-The differences come from :mod:`akhcfs_sumo.study.stats` with the study's one :class:`EventBootstrap` (the same
-draws for every policy, controller and claim): collisions from :func:`~akhcfs_sumo.study.stats.rescue_row` (for
-"than TD3" the ``net`` of ``rescue.csv``), AV metrics from :func:`~akhcfs_sumo.study.stats.paired_metric_row`.
+The differences come from :mod:`akhcfs_sumo.stats` with the study's one :class:`EventBootstrap` (the same draws
+for every policy, controller and claim): collisions from :func:`~akhcfs_sumo.stats.rescue_row` (for "than TD3"
+the ``net`` of ``rescue.csv``), AV metrics from :func:`~akhcfs_sumo.stats.paired_metric_row`.
 Everything here is a pure function of DataFrames.
 """
 
@@ -23,7 +23,7 @@ from typing import Any
 
 import pandas as pd
 
-from akhcfs_sumo.study.stats import EventBootstrap, paired_metric_row, rescue_row
+from akhcfs_sumo.stats import EventBootstrap, paired_metric_row, rescue_row
 
 MARGIN = 0.05
 """the non-inferiority margin of the comfort and efficiency claims, relative to the comparator's mean"""

@@ -22,7 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from akhcfs_sumo.sweep.records import base_record, one_line
+from akhcfs_sumo.errors import one_line
+from akhcfs_sumo.sweep.records import base_record
 from akhcfs_sumo.sweep.tasks import SweepError, Task
 from akhcfs_sumo.sweep.worker import (
     WorkerSettings,

@@ -57,12 +57,6 @@ SORT_KEYS = ["controller", "scenario", "event_id", "seed"]
 DECISION_COLUMNS = ["step", "vehicle", "N", "P_N", "R", "H", "a_td3", "a_cacc", "a"]
 """Columns of an AK-HCFS decision trace (``traces/<key>.decisions.csv``, controller option ``trace_decisions``)."""
 
-def one_line(text: object, limit: int = 400) -> str:
-    """``text`` on one line, at most ``limit`` characters."""
-    s = " ".join(str(text).split())
-    return s if len(s) <= limit else s[: limit - 3] + "..."
-
-
 def base_record(task: Task) -> dict[str, Any]:
     """The identity part of a record."""
     return {"schema": SCHEMA, "key": task.key, "mode": task.mode, "controller": task.controller,

@@ -17,6 +17,7 @@ from typing import Any
 
 import pandas as pd
 
+from akhcfs_sumo.errors import one_line
 from akhcfs_sumo.io import atomic_write_text, json_text
 from akhcfs_sumo.sweep.legacy import LegacyCheck
 from akhcfs_sumo.sweep.records import (
@@ -26,7 +27,6 @@ from akhcfs_sumo.sweep.records import (
     RUNS_COLUMNS,
     SCHEMA,
     SORT_KEYS,
-    one_line,
 )
 from akhcfs_sumo.sweep.tasks import SweepError, Task
 

@@ -11,6 +11,8 @@ from typing import Any
 
 import pandas as pd
 
+from akhcfs_sumo.markdown import md_table
+
 MISSING = "-"
 """How a table shows an undefined value (NaN) instead of ``nan``."""
 
@@ -56,9 +58,8 @@ def format_table(df: pd.DataFrame, floatfmt: str = ".3f", note: bool = True) -> 
             return format(v, floatfmt)
         return str(v)
 
-    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
-    lines += ["| " + " | ".join(fmt(c, v) for c, v in zip(cols, row, strict=True)) + " |"
-              for row in df.itertuples(index=False)]
+    rows = [[fmt(c, v) for c, v in zip(cols, row, strict=True)] for row in df.itertuples(index=False)]
+    lines = [md_table(cols, rows)]
     if note and blank:
         lines += ["", undefined_note([c for c in cols if c in blank])]
     return "\n".join(lines)

@@ -34,13 +34,14 @@ import numpy as np
 
 from akhcfs_sumo.config import Config, config_hash
 from akhcfs_sumo.controllers import make_controller
+from akhcfs_sumo.errors import one_line
 from akhcfs_sumo.jit import warm_up
 from akhcfs_sumo.provenance import code_version
 from akhcfs_sumo.sim.backend import Backend, make_backend
 from akhcfs_sumo.sim.batch import DEFAULT_SLOTS, Job, run_batch
 from akhcfs_sumo.sim.cosim import libsumo_module, road_length
 from akhcfs_sumo.sim.run import RunResult, has_head_jump, run_event
-from akhcfs_sumo.sweep.records import base_record, one_line, run_record, trace_window
+from akhcfs_sumo.sweep.records import base_record, run_record, trace_window
 from akhcfs_sumo.sweep.tasks import Task, import_plugins
 
 
@@ -256,7 +257,7 @@ def _failed(task: Task, exc: BaseException) -> dict[str, Any]:
     tb = traceback.format_exception(type(exc), exc, exc.__traceback__, limit=8)
     lines = "".join(tb).strip().splitlines()
     rec = base_record(task)
-    rec.update({"status": "failed", "reason": one_line(f"{type(exc).__name__}: {exc}"), "traceback": lines[-12:]})
+    rec.update({"status": "failed", "reason": one_line(f"{type(exc).__name__}: {exc}", 400), "traceback": lines[-12:]})
     return rec
 
 
