@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from akhcfs_sumo.config import Config  # noqa: E402
-from akhcfs_sumo.data.events import Event  # noqa: E402
+from akhcfs_sumo.data.event import Event  # noqa: E402
 from akhcfs_sumo.paths import DEFAULT_CATALOGUE  # noqa: E402
 from akhcfs_sumo.sim import fast_step  # noqa: E402
 

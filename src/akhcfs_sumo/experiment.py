@@ -23,7 +23,7 @@ from typing import Any, cast
 import pandas as pd
 
 from akhcfs_sumo.config import Config
-from akhcfs_sumo.data.events import Event
+from akhcfs_sumo.data.event import Event
 from akhcfs_sumo.errors import UserError
 from akhcfs_sumo.io import atomic_write_json, atomic_write_text
 from akhcfs_sumo.provenance import code_version, now_iso, versions

@@ -36,7 +36,7 @@ from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers import make_controller
 from akhcfs_sumo.controllers.akhcfs.decision import DECISION_FIELDS
 from akhcfs_sumo.controllers.hcfs import HCFSController
-from akhcfs_sumo.data.events import Event
+from akhcfs_sumo.data.event import Event
 from akhcfs_sumo.errors import DataError, UserError, one_line
 from akhcfs_sumo.io import atomic_write_bytes
 from akhcfs_sumo.mdp import jerk

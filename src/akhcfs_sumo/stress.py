@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 
 from akhcfs_sumo.config import Config
-from akhcfs_sumo.data.events import Event
+from akhcfs_sumo.data.event import Event
 from akhcfs_sumo.sim.run import HeadJump, RunResult, Trace, head_start_position
 from akhcfs_sumo.vehicles.lag import lag_params, lag_step
 from akhcfs_sumo.vehicles.platoon import initial_gap

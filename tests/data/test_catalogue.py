@@ -13,7 +13,8 @@ import pytest
 
 from akhcfs_sumo.data import dedup
 from akhcfs_sumo.data.build import build_default_catalogue, load_events, read_event_csv
-from akhcfs_sumo.data.events import Catalogue, Event, load_catalogue, save_catalogue
+from akhcfs_sumo.data.event import Event
+from akhcfs_sumo.data.events import Catalogue, load_catalogue, save_catalogue
 from akhcfs_sumo.data.split import PAPER_TEST, PAPER_TOTAL, make_split, n_test_events, read_split_csv, write_split_csv
 from akhcfs_sumo.errors import DataError
 from akhcfs_sumo.paths import DEFAULT_CATALOGUE, DEFAULT_SHARED

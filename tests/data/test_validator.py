@@ -24,7 +24,8 @@ import pytest
 from akhcfs_sumo.cli import main
 from akhcfs_sumo.data import extract, sources, validate
 from akhcfs_sumo.data.build import load_data, load_events, read_event_csv
-from akhcfs_sumo.data.events import Catalogue, Event, load_catalogue, save_catalogue
+from akhcfs_sumo.data.event import Event
+from akhcfs_sumo.data.events import Catalogue, load_catalogue, save_catalogue
 from akhcfs_sumo.data.ngsim import FT, NGSIM_COLUMNS
 from akhcfs_sumo.errors import DataError
 from akhcfs_sumo.paths import DEFAULT_CATALOGUE, DEFAULT_SHARED

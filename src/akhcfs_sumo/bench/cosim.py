@@ -23,7 +23,8 @@ import numpy as np
 
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers import make_controller
-from akhcfs_sumo.data.events import Event, load_catalogue
+from akhcfs_sumo.data.event import Event
+from akhcfs_sumo.data.events import load_catalogue
 from akhcfs_sumo.paths import DEFAULT_CATALOGUE
 from akhcfs_sumo.report.paper import PAPER_STEPS_PER_CONTROLLER
 from akhcfs_sumo.scenarios import mixed_scenarios

@@ -9,7 +9,8 @@ from akhcfs_sumo.cli import policy_override
 from akhcfs_sumo.config import build_config
 from akhcfs_sumo.controllers import available
 from akhcfs_sumo.data.build import load_data
-from akhcfs_sumo.data.events import Catalogue, Event
+from akhcfs_sumo.data.event import Event
+from akhcfs_sumo.data.events import Catalogue
 from akhcfs_sumo.errors import ConfigError, DataError, UserError
 from akhcfs_sumo.plot import (
     check_trajectory_path,

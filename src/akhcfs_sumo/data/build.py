@@ -24,7 +24,8 @@ import numpy as np
 import pandas as pd
 
 from akhcfs_sumo.data import dedup, extract, ngsim, smoothing, sources, split, validate
-from akhcfs_sumo.data.events import EVENTS_CSV, Catalogue, Event, load_catalogue, save_catalogue
+from akhcfs_sumo.data.event import Event
+from akhcfs_sumo.data.events import EVENTS_CSV, Catalogue, load_catalogue, save_catalogue
 from akhcfs_sumo.errors import DataError, one_line
 from akhcfs_sumo.paths import CATALOGUES, DEFAULT_CATALOGUE
 

@@ -62,7 +62,7 @@ from typing import Any
 
 import numpy as np
 
-from akhcfs_sumo.data.events import Event
+from akhcfs_sumo.data.event import Event
 from akhcfs_sumo.errors import DataError
 
 SOURCE_PREFERENCE: tuple[str, ...] = ("emd", "teryzh", "coifman", "zhu", "ngsim", "user", "zhu_tf")

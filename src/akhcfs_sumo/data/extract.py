@@ -25,7 +25,7 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
-from akhcfs_sumo.data.events import DT_NGSIM, Event
+from akhcfs_sumo.data.event import DT_NGSIM, Event
 from akhcfs_sumo.data.ngsim import read_ngsim_table
 from akhcfs_sumo.data.reconstruction import METHODS, check_method, reconstruct_table
 from akhcfs_sumo.data.smoothing import DEFAULT_CUTOFF_HZ

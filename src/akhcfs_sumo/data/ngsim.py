@@ -37,7 +37,7 @@ import numpy as np
 import pandas as pd
 import scipy.io
 
-from akhcfs_sumo.data.events import DT_NGSIM
+from akhcfs_sumo.data.event import DT_NGSIM
 from akhcfs_sumo.data.smoothing import gradient_per_run
 from akhcfs_sumo.errors import DataError, one_line
 

@@ -34,7 +34,8 @@ import pandas as pd
 
 from akhcfs_sumo.data import split, validate
 from akhcfs_sumo.data.build import finish_catalogue, input_entry
-from akhcfs_sumo.data.events import LEADER_NPZ, MANIFEST_JSON, Catalogue, Event, _npz_bytes
+from akhcfs_sumo.data.event import Event
+from akhcfs_sumo.data.events import LEADER_NPZ, MANIFEST_JSON, Catalogue, _npz_bytes
 from akhcfs_sumo.errors import DataError, one_line
 from akhcfs_sumo.io import atomic_write_bytes
 

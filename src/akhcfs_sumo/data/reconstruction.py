@@ -70,7 +70,7 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
-from akhcfs_sumo.data.events import DT_NGSIM
+from akhcfs_sumo.data.event import DT_NGSIM
 from akhcfs_sumo.data.smoothing import (
     DEFAULT_CUTOFF_HZ,
     DEFAULT_FILTER_ORDER,

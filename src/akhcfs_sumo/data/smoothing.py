@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from akhcfs_sumo.data.events import DT_NGSIM
+from akhcfs_sumo.data.event import DT_NGSIM
 from akhcfs_sumo.errors import DataError
 
 DEFAULT_CUTOFF_HZ = 0.4

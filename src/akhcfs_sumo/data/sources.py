@@ -1,6 +1,6 @@
 """Readers for the development sources under ``../shared/data/ngsim`` (each in its own format and units).
 
-Every reader returns :class:`~akhcfs_sumo.data.events.Event` objects in SI units with ``follower_v0`` and
+Every reader returns :class:`~akhcfs_sumo.data.event.Event` objects in SI units with ``follower_v0`` and
 ``follower_gap0`` (bumper-to-bumper) filled where the source has them, and a ``meta`` dict with the provenance
 (file, vehicle ids, lane, start time). All of them are I-80, 4:00-4:15 pm (see ``../shared/data/ngsim/README.md``):
 
@@ -33,7 +33,7 @@ import pandas as pd
 import scipy.io
 
 from akhcfs_sumo.data import extract, ngsim
-from akhcfs_sumo.data.events import DT_NGSIM, Event
+from akhcfs_sumo.data.event import DT_NGSIM, Event
 from akhcfs_sumo.errors import DataError, one_line
 
 FT = ngsim.FT

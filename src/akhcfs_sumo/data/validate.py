@@ -33,14 +33,12 @@ import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from akhcfs_sumo.data.event import Event
 from akhcfs_sumo.errors import DataError
-
-if TYPE_CHECKING:
-    from akhcfs_sumo.data.events import Event
 
 MIN_DURATION_S = 20.0
 """The paper drops car-following events shorter than 20 s (every format; the NGSIM extraction's

@@ -27,7 +27,7 @@ import numpy as np
 
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers.base import Controller
-from akhcfs_sumo.data.events import Event
+from akhcfs_sumo.data.event import Event
 from akhcfs_sumo.data.openacc import N_FOLLOWERS, Reference
 from akhcfs_sumo.vehicles.platoon import PlatoonModel, PlatoonState, bumper_gap, scenario_is_av
 

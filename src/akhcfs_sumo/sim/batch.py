@@ -34,7 +34,7 @@ import numpy as np
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers.base import Controller
 from akhcfs_sumo.controllers.batched import BatchDecider, decider_for
-from akhcfs_sumo.data.events import Event
+from akhcfs_sumo.data.event import Event
 from akhcfs_sumo.errors import ConfigError, SumoError
 from akhcfs_sumo.jit import Kernel
 from akhcfs_sumo.sim.batch_step import finish_step, prepare_step

@@ -21,7 +21,7 @@ import numpy as np
 
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers.base import Controller
-from akhcfs_sumo.data.events import Event
+from akhcfs_sumo.data.event import Event
 from akhcfs_sumo.errors import RoadTooShortError
 from akhcfs_sumo.sim.backend import Backend
 from akhcfs_sumo.sim.cosim import vehicle_ids

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from akhcfs_sumo.config import Config, build_config
-from akhcfs_sumo.data.events import Event
+from akhcfs_sumo.data.event import Event
 from akhcfs_sumo.sim.batch import DEFAULT_SLOTS
 from akhcfs_sumo.study.plan import PROJECT_AGENT
 from akhcfs_sumo.sweep import run_sweep

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from akhcfs_sumo.data.events import Event
+from akhcfs_sumo.data.event import Event
 from akhcfs_sumo.errors import DataError
 
 

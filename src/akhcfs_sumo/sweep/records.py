@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from akhcfs_sumo.config import Config
-from akhcfs_sumo.data.events import Event
+from akhcfs_sumo.data.event import Event
 from akhcfs_sumo.metrics import METRIC_COLUMNS, follower_metrics
 from akhcfs_sumo.sim.run import RunResult, Trace
 from akhcfs_sumo.stress import avoidability_rows, last_avoidable_step

@@ -20,7 +20,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from akhcfs_sumo.config import Config
-from akhcfs_sumo.data.events import Event
+from akhcfs_sumo.data.event import Event
 from akhcfs_sumo.io import atomic_write_json, atomic_write_text
 from akhcfs_sumo.paths import repo_relative
 from akhcfs_sumo.provenance import code_version, machine, now_iso, versions

@@ -20,7 +20,8 @@ import numpy as np
 
 from akhcfs_sumo.config import Config, build_config
 from akhcfs_sumo.controllers import available, make_controller
-from akhcfs_sumo.data.events import Catalogue, Event
+from akhcfs_sumo.data.event import Event
+from akhcfs_sumo.data.events import Catalogue
 from akhcfs_sumo.errors import ConfigError, DataError, UserError
 from akhcfs_sumo.scenarios import parse_scenario
 from akhcfs_sumo.sim.cosim import road_length
