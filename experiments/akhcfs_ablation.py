@@ -38,7 +38,7 @@ from akhcfs_sumo.data.events import load_catalogue
 from akhcfs_sumo.io import atomic_write_json, atomic_write_text
 from akhcfs_sumo.paths import DEFAULT_CATALOGUE, EXPERIMENTS_DIR
 from akhcfs_sumo.provenance import code_version, now_iso, versions
-from akhcfs_sumo.study.stats import BOOT_SEED, N_BOOT, EventBootstrap
+from akhcfs_sumo.stats import BOOT_SEED, N_BOOT, EventBootstrap
 from akhcfs_sumo.sweep.summary import format_table
 
 __all__ = ["VARIANTS", "check_not_test", "heldback_events", "main"]

@@ -42,7 +42,8 @@ from akhcfs_selection import (  # the sibling script, on the path set just above
 
 from akhcfs_sumo.config import Config, build_config
 from akhcfs_sumo.controllers import make_controller
-from akhcfs_sumo.data.events import Event, load_catalogue
+from akhcfs_sumo.data.event import Event
+from akhcfs_sumo.data.events import load_catalogue
 from akhcfs_sumo.io import atomic_write_json, atomic_write_text
 from akhcfs_sumo.paths import CONTROLLERS_DIR, DEFAULT_CATALOGUE, EXPERIMENTS_DIR, repo_relative
 from akhcfs_sumo.provenance import now_iso, versions

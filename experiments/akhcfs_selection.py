@@ -42,7 +42,8 @@ import pandas as pd
 
 from akhcfs_sumo.config import Config, build_config
 from akhcfs_sumo.controllers import make_controller
-from akhcfs_sumo.data.events import Catalogue, Event, load_catalogue
+from akhcfs_sumo.data.event import Event
+from akhcfs_sumo.data.events import Catalogue, load_catalogue
 from akhcfs_sumo.io import atomic_write_json, atomic_write_text
 from akhcfs_sumo.mdp import ttc_array
 from akhcfs_sumo.metrics import follower_metrics
@@ -51,8 +52,8 @@ from akhcfs_sumo.provenance import code_version, now_iso, versions
 from akhcfs_sumo.scenarios import mixed_scenarios
 from akhcfs_sumo.sim.batch import Job, run_batch
 from akhcfs_sumo.sim.run import RunResult
+from akhcfs_sumo.stats import BOOT_SEED, N_BOOT, EventBootstrap
 from akhcfs_sumo.stress import stress_events
-from akhcfs_sumo.study.stats import BOOT_SEED, N_BOOT, EventBootstrap
 from akhcfs_sumo.sweep.runner import recorded_config
 from akhcfs_sumo.train import split_holdout
 

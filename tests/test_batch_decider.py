@@ -16,8 +16,7 @@ from akhcfs_sumo.controllers.batch_decider import BatchDecider, PerAVDecider
 from akhcfs_sumo.controllers.cacc import CACCController, CACCDecider
 from akhcfs_sumo.controllers.hcfs import HCFSController, HCFSDecider, hcfs_command
 from akhcfs_sumo.controllers.td3 import TD3Controller, TD3Decider
-from akhcfs_sumo.sim.batch_state import new_batch_arrays
-from akhcfs_sumo.vehicles.platoon import PlatoonState
+from akhcfs_sumo.vehicles.platoon import PlatoonState, new_batch_arrays
 from test_batch import nan_safe
 
 SCENARIOS = ("HAAA", "AAAA", "AHAH", "HHHA")

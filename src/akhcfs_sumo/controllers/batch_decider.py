@@ -1,6 +1,6 @@
 """Batched decisions: the commands of every AV of every platoon of a batch of runs, one call per step.
 
-A :class:`BatchDecider` fills the commands ``s.u[b, i]`` of a :class:`~akhcfs_sumo.sim.batch_state.BatchArrays`
+A :class:`BatchDecider` fills the commands ``s.u[b, i]`` of a :class:`~akhcfs_sumo.vehicles.platoon.BatchArrays`
 for every active slot b and AV i (``sim/batch.py`` steps many runs in one SUMO simulation). A controller gives its
 decider through :meth:`~akhcfs_sumo.controllers.base.Controller.batch_decider`: by default a :class:`PerAVDecider`,
 which calls the controller's single-AV ``act`` for each AV from a :class:`~akhcfs_sumo.vehicles.platoon.
@@ -14,8 +14,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from akhcfs_sumo.sim.batch_state import BatchArrays
-from akhcfs_sumo.vehicles.platoon import PlatoonState
+from akhcfs_sumo.vehicles.platoon import BatchArrays, PlatoonState
 
 
 class RunController(Protocol):

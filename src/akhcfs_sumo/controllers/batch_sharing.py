@@ -17,8 +17,7 @@ import numpy as np
 
 from akhcfs_sumo.controllers.batch_decider import BatchDecider
 from akhcfs_sumo.jit import formula
-from akhcfs_sumo.sim.batch_state import BatchArrays
-from akhcfs_sumo.vehicles.platoon import constant_accel_speed
+from akhcfs_sumo.vehicles.platoon import BatchArrays, constant_accel_speed
 
 
 @formula

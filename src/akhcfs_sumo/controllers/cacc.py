@@ -18,8 +18,7 @@ from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers.base import Controller
 from akhcfs_sumo.controllers.batch_decider import BatchDecider
 from akhcfs_sumo.jit import Kernel, formula
-from akhcfs_sumo.sim.batch_state import BatchArrays
-from akhcfs_sumo.vehicles.platoon import PlatoonState, bumper_gap
+from akhcfs_sumo.vehicles.platoon import BatchArrays, PlatoonState, bumper_gap
 
 
 class CACCParams(NamedTuple):

@@ -29,8 +29,7 @@ from akhcfs_sumo.controllers.lookahead import LookaheadParams, lookahead_params,
 from akhcfs_sumo.controllers.td3 import TD3Controller, td3_action
 from akhcfs_sumo.jit import Kernel, formula
 from akhcfs_sumo.policy import ActorNet
-from akhcfs_sumo.sim.batch_state import BatchArrays
-from akhcfs_sumo.vehicles.platoon import HEAD_MODES, HeadPredictor, PlatoonState, bumper_gap
+from akhcfs_sumo.vehicles.platoon import HEAD_MODES, BatchArrays, HeadPredictor, PlatoonState, bumper_gap
 
 BETA = 0.5
 """The blending coefficient of Eq. (2) when alpha = 1."""

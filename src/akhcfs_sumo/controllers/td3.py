@@ -20,7 +20,7 @@ from akhcfs_sumo.jit import Kernel, formula
 from akhcfs_sumo.mdp import observation, state_vector
 from akhcfs_sumo.paths import CONTROLLERS_DIR
 from akhcfs_sumo.policy import ActorNet, Policy, actor_action, actor_forward, actor_workspace
-from akhcfs_sumo.sim.batch_state import BatchArrays
+from akhcfs_sumo.vehicles.platoon import BatchArrays
 
 DEFAULT_POLICY = CONTROLLERS_DIR / "td3_policy.pt"
 """the shipped trained policy"""

@@ -36,7 +36,7 @@ from akhcfs_sumo.controllers.lookahead import (
     new_prediction,
 )
 from akhcfs_sumo.controllers.td3 import load_policy
-from akhcfs_sumo.data.events import Event
+from akhcfs_sumo.data.event import Event
 from akhcfs_sumo.errors import UserError
 from akhcfs_sumo.io import atomic_write_json, atomic_write_text
 from akhcfs_sumo.policy import actor_action, actor_workspace

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from akhcfs_sumo.config import Config
-from akhcfs_sumo.data.events import Event
+from akhcfs_sumo.data.event import Event
 from akhcfs_sumo.metrics import METRIC_COLUMNS, follower_metrics
 from akhcfs_sumo.sim.run import RunResult, Trace
 from akhcfs_sumo.stress import avoidability_rows, last_avoidable_step
@@ -56,12 +56,6 @@ SORT_KEYS = ["controller", "scenario", "event_id", "seed"]
 
 DECISION_COLUMNS = ["step", "vehicle", "N", "P_N", "R", "H", "a_td3", "a_cacc", "a"]
 """Columns of an AK-HCFS decision trace (``traces/<key>.decisions.csv``, controller option ``trace_decisions``)."""
-
-def one_line(text: object, limit: int = 400) -> str:
-    """``text`` on one line, at most ``limit`` characters."""
-    s = " ".join(str(text).split())
-    return s if len(s) <= limit else s[: limit - 3] + "..."
-
 
 def base_record(task: Task) -> dict[str, Any]:
     """The identity part of a record."""

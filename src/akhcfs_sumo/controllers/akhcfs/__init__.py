@@ -26,8 +26,7 @@ from akhcfs_sumo.controllers.td3 import load_policy
 from akhcfs_sumo.errors import ConfigError
 from akhcfs_sumo.jit import Kernel, formula
 from akhcfs_sumo.policy import ActorNet
-from akhcfs_sumo.sim.batch_state import BatchArrays
-from akhcfs_sumo.vehicles.platoon import HEAD_MODES, HeadPredictor, PlatoonState
+from akhcfs_sumo.vehicles.platoon import HEAD_MODES, BatchArrays, HeadPredictor, PlatoonState
 
 __all__ = ["AKHCFSController", "AKHCFSDecider", "mix_seed"]
 
