@@ -396,7 +396,7 @@ def _transient(rd: ReportData) -> list[str]:
          "controller: its runs' collisions at a step inside the window; per vehicle kind (A: AV, H: human "
          "driver), the window's share of the summed |jerk| and of the steps with 0 <= TTC <= 2.7 s, beside the "
          "window's share of all transitions (what a uniform spread would give).", "",
-         md_table(["controller", "kind", "collisions in the window", "|jerk| share", "TTC-step share",
+         md_table(["controller", "kind", "collisions in the window", "jerk share", "TTC-step share",
                    "TTC steps", "transitions share"], rows, 3), ""]
     if missing:
         L += ["Follower rows without the window's columns (their records predate them; left out of the shares): "
