@@ -201,6 +201,35 @@ def test_quick_study_resumes_and_refuses_another_scope(quick_study, capsys):
     assert "another scope" in capsys.readouterr().err
 
 
+@pytest.mark.slow
+def test_quick_study_extension_and_diagnosis(quick_study):
+    """AK-HCFS+SF across the quick study's policies: its counts from its own and the study's runs; then resumed."""
+    import pandas as pd
+
+    out = quick_study
+    assert main(["study", "--extension", "--out", str(out), "--workers", "2", "--no-progress"]) == 0
+    info = json.loads((out / "study.json").read_text())
+    distinct = [p["name"] for p in info["policies"] if not p["same_as"] and p["agent"] == "td3"]
+    table = pd.read_csv(out / "extension" / "extension.csv")
+    assert list(table["policy"]) == distinct
+    for r in table.itertuples():
+        base = pd.read_csv(out / "eval" / r.policy / "runs.csv")
+        sf = pd.read_csv(out / "extension" / r.policy / "runs.csv")
+        assert set(sf["controller"]) == {"akhcfs_sf"} and len(sf) == r.pairs
+        td3 = base[base["controller"] == "td3"].set_index(["scenario", "event_id"])["collision"].astype(bool)
+        hyb = sf.set_index(["scenario", "event_id"])["collision"].astype(bool)
+        assert r.td3_collisions == td3.sum() and r.sf_collisions == hyb.sum()
+        assert r.sf_rescued == (td3 & ~hyb.reindex(td3.index)).sum()
+        assert r.sf_harmed == (~td3 & hyb.reindex(td3.index)).sum()
+        assert r.sf_vs_td3.split(" ")[0] in {"reproduced", "not", "untestable", "inconclusive"}
+    md = (out / "extension" / "extension.md").read_text()
+    assert "not the paper's algorithm" in md and f"over the {len(table)} policies" in md
+    assert main(["study", "--extension", "--out", str(out), "--workers", "2", "--no-progress"]) == 0
+    assert json.loads((out / "extension" / "extension.json").read_text())["n_runs_now"] == 0  # all reused
+    assert main(["study", "--diagnose", "--out", str(out), "--no-progress"]) == 0
+    assert (out / "diagnosis" / "diagnosis.md").read_text().startswith("# Why AK-HCFS fails")
+
+
 def _files(root):
     """path -> (mtime_ns, size) of every file under ``root``."""
     return {str(p.relative_to(root)): (p.stat().st_mtime_ns, p.stat().st_size) for p in root.rglob("*") if p.is_file()}

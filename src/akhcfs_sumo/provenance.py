@@ -135,3 +135,13 @@ def check_clean_for_committed(folder: Path, what: str = "results") -> None:
         raise UserError(f"{folder} holds committed {what} ({n} tracked files) and the code version is {version}: "
                         "commit (or stash) your changes first, so the recorded version reproduces them, or write "
                         "somewhere else (--name / --out)")
+
+
+def shown_path(path: Path) -> str:
+    """``path`` relative to the checkout where it lies inside it (as committed records name folders), else as given."""
+    from akhcfs_sumo.paths import REPO_ROOT
+
+    try:
+        return str(Path(path).resolve().relative_to(REPO_ROOT.resolve()))
+    except ValueError:
+        return str(path)

@@ -277,6 +277,9 @@ def add_study_parser(sub: Any) -> argparse.ArgumentParser:
     st.add_argument("--diagnose", action="store_true",
                     help="only trace why AK-HCFS fails with a finished study's policy_delay-500 policies: decision "
                          "traces before its contacts against a rescued reference, into <study>/diagnosis/")
+    st.add_argument("--extension", action="store_true",
+                    help="only run the project's extension AK-HCFS+SF with every project policy of a finished study "
+                         "and compare it with AK-HCFS and TD3 alone, into <study>/extension/ (resumable)")
     st.add_argument("--no-progress", action="store_true", help="no progress bars (the phase lines stay)")
     st.set_defaults(func=Command("study"))
     return st

@@ -28,6 +28,13 @@ def run(args: argparse.Namespace) -> int:
         page = run_diagnosis(args.out or str(RESULTS_DIR / "study"), progress=not args.no_progress)
         print(f"study --diagnose: {page}")
         return 0
+    if args.extension:
+        from akhcfs_sumo.study.extension import run_extension
+
+        page = run_extension(args.out or str(RESULTS_DIR / "study"), workers=args.workers, backend=args.backend,
+                             batch=args.batch, progress=not args.no_progress)
+        print(f"study --extension: {page}")
+        return 0
     if args.steps is not None and args.steps < 1:
         raise UserError(f"--steps must be >= 1, got {args.steps}")
     if args.no_peer and args.peer_hybrids:

@@ -18,6 +18,7 @@ and the smallest bumper gap the TD3-only branch predicted over those M steps (th
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,6 +45,7 @@ from akhcfs_sumo.sim.backend import make_backend
 from akhcfs_sumo.sim.run import run_event
 from akhcfs_sumo.stress import last_avoidable_step
 from akhcfs_sumo.study.evaluation import policy_overrides
+from akhcfs_sumo.study.extension import project_policies
 from akhcfs_sumo.vehicles.platoon import HeadPredictor, PlatoonState, bumper_gap
 
 RUNS_PER_POLICY = 24
@@ -71,8 +73,9 @@ class TracedRun:
 
 
 def reference_policy(rescue: pd.DataFrame) -> str:
-    """The project's policy outside :data:`FAILING_PREFIX` whose AK-HCFS rescued the most runs (first on ties)."""
-    r = rescue[(rescue["hybrid"] == "akhcfs") & (rescue["agent"] == "td3")
+    """The distinct project policy outside :data:`FAILING_PREFIX` with the most AK-HCFS rescues (first on ties)."""
+    distinct = rescue["same_as"].isna() | (rescue["same_as"].astype(str) == "") if "same_as" in rescue else True
+    r = rescue[(rescue["hybrid"] == "akhcfs") & (rescue["agent"] == "td3") & distinct
                & ~rescue["policy"].astype(str).str.startswith(FAILING_PREFIX)]
     if r.empty:
         raise UserError("the study has no AK-HCFS rescue rows outside the d500 policies (rescue.csv)")
@@ -232,6 +235,8 @@ def finding(table: pd.DataFrame, horizon: int) -> list[str]:
     if ref.empty:
         return ["No reference policy was traced: no finding."]
     r = ref.iloc[0]
+    if (table["role"] == "failure").sum() == 0:
+        return [f"AK-HCFS has no contact with a `{FAILING_PREFIX}*` policy in this study: nothing to diagnose."]
     lines = []
     for _, f in table[table["role"] == "failure"].iterrows():
         causes = []
@@ -256,9 +261,11 @@ def finding(table: pd.DataFrame, horizon: int) -> list[str]:
 
 def trace_policies(study_dir: Path, events: dict[str, Event], rescue: pd.DataFrame,
                    policies: Sequence[str] | None = None, progress: Any = None) -> pd.DataFrame:
-    """Trace the failing policies (default every ``d500_*`` of the study) and the reference; all decision rows."""
-    names = sorted(p.stem for p in (study_dir / "policies").glob(f"{FAILING_PREFIX}*.pt")) if policies is None \
-        else list(policies)
+    """Trace the failing policies (default every distinct ``d500_*`` of the study) and the reference; all rows."""
+    if policies is None:
+        info = json.loads((study_dir / "study.json").read_text())
+        policies = [p["name"] for p in project_policies(info) if p["name"].startswith(FAILING_PREFIX)]
+    names = sorted(policies)
     jobs: list[TracedRun] = []
     for name in names:
         jobs += runs_to_trace(pd.read_csv(study_dir / "eval" / name / "runs.csv"), name, "failure")
@@ -345,26 +352,15 @@ def write_page(study_dir: Path, decisions: pd.DataFrame, record: dict[str, Any])
     return out / "diagnosis.md"
 
 
-def _shown(path: Path) -> str:
-    """``path`` relative to the checkout where it lies inside it (as committed records name folders)."""
-    from akhcfs_sumo.paths import REPO_ROOT
-
-    try:
-        return str(path.resolve().relative_to(REPO_ROOT.resolve()))
-    except ValueError:
-        return str(path)
-
-
 def run_diagnosis(study_dir: str | Path, progress: bool = True) -> Path:
     """``akhcfs study --diagnose``: trace a finished study's d500 failures and write ``<study>/diagnosis/``."""
     import hashlib
-    import json
     import sys
     import time
 
     from akhcfs_sumo.data.events import load_catalogue
     from akhcfs_sumo.paths import DEFAULT_CATALOGUE
-    from akhcfs_sumo.provenance import check_clean_for_committed, code_version, now_iso
+    from akhcfs_sumo.provenance import check_clean_for_committed, code_version, now_iso, shown_path
 
     out = Path(study_dir)
     need = [out / "study.json", out / "rescue.csv"]
@@ -390,7 +386,7 @@ def run_diagnosis(study_dir: str | Path, progress: bool = True) -> Path:
     pols = sorted(set(decisions["policy"]))
     shas = {p: hashlib.sha256((out / "policies" / f"{p}.pt").read_bytes()).hexdigest() for p in pols}
     record = {"command": "study --diagnose", "created": now_iso(), "code_version": code_version(),
-              "study": _shown(out), "data_version": cat.data_version, "runs_per_policy": RUNS_PER_POLICY,
+              "study": shown_path(out), "data_version": cat.data_version, "runs_per_policy": RUNS_PER_POLICY,
               "window_s": WINDOW_S, "horizon": build_config("akhcfs", None, []).akhcfs.horizon, "policies": shas,
               "wall_s": round(time.perf_counter() - t0, 1)}
     return write_page(out, decisions, record)
