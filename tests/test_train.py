@@ -143,7 +143,7 @@ def test_cli_train_bad_hyperparameter_exit_2(tmp_path, capsys):
 
 def test_only_the_colliding_avs_transition_is_terminal():
     """R26: a collision ends the transition of the AV that ran into its predecessor; the others are truncated."""
-    from akhcfs_sumo.train import terminal_flags
+    from akhcfs_sumo.envs.car_following import terminal_flags
 
     assert terminal_flags([2, 3, 4], False, None, "colliding") == [False, False, False]
     assert terminal_flags([2, 3, 4], True, 3, "colliding") == [False, True, False]

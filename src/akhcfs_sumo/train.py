@@ -46,15 +46,15 @@ from akhcfs_sumo.agents.checkpoint import _one_line
 from akhcfs_sumo.agents.networks import NumpyActor
 from akhcfs_sumo.agents.td3 import TD3Agent
 from akhcfs_sumo.agents.td3_config import TD3Config
+from akhcfs_sumo.agents.training import explore_step
 from akhcfs_sumo.config import Config, config_hash
 from akhcfs_sumo.data.events import Catalogue, Event
+from akhcfs_sumo.envs.car_following import TERMINAL_RULES, CarFollowingPlatoonEnv
 from akhcfs_sumo.errors import CheckpointError, ConfigError, Terminated, UserError
 from akhcfs_sumo.io import atomic_write_bytes, atomic_write_text
-from akhcfs_sumo.mdp import normalised_observation, reward_params, step_reward
 from akhcfs_sumo.policy import save_policy
 from akhcfs_sumo.provenance import code_version, now_iso, versions
 from akhcfs_sumo.scenarios import mixed_scenarios
-from akhcfs_sumo.sim.backend import Backend, make_backend
 from akhcfs_sumo.sim.run import PlatoonRun
 
 
@@ -197,47 +197,26 @@ def split_holdout(train: Catalogue, fraction: float, seed: int) -> tuple[list[Ev
 
 
 def evaluate_policy(agent: Agent, events: list[Event], scenarios: list[str], cfg: Config) -> dict[str, float]:
-    """Noise-free returns of the greedy policy on ``events`` x ``scenarios`` (platoon model)."""
+    """Noise-free returns of the greedy policy on ``events`` x ``scenarios`` (platoon model, every AV by the policy)."""
     returns: list[float]
     returns, collisions, steps, jerks = [], 0, 0, []
-    rp, backend = reward_params(cfg), make_backend("model", cfg)
+    env = CarFollowingPlatoonEnv(events, scenarios, cfg=cfg)
     for ev in events:
         for sc in scenarios:
-            run = PlatoonRun(ev, sc, cfg, backend)
-            st, avs = run.state, run.av_idx
-            ret = dict.fromkeys(avs, 0.0)
-            cmds = [0.0] * st.n_vehicles
-            while not run.done:
-                obs = np.array([normalised_observation(st, i) for i in avs])
-                acts = agent.act(obs, explore=False)[:, 0]
-                a_prev = [st.a[i] for i in avs]
-                for j, i in enumerate(avs):
-                    cmds[i] = float(acts[j])
-                run.step(cmds)
-                for j, i in enumerate(avs):
-                    ret[i] += step_reward(st, i, a_prev[j], rp)
-                    jerks.append(abs(st.a[i] - a_prev[j]) / st.dt)
+            obs, _ = env.reset(options={"event": ev, "scenario": sc})
+            ret = [0.0] * len(env.avs)
+            while not env.done:
+                obs, rewards, _, _, info = env.step(agent.act(obs, explore=False))
+                for j, r in enumerate(rewards.tolist()):
+                    ret[j] += r
+                jerks.extend(info["jerk"].tolist())
                 steps += 1
-            collisions += int(run.collision)
-            returns.extend(ret.values())
+            assert env.run is not None
+            collisions += int(env.run.collision)
+            returns.extend(ret)
     return {"eval_mean_return": float(np.mean(returns)), "eval_collisions": float(collisions),
             "eval_runs": float(len(events) * len(scenarios)), "eval_mean_abs_jerk": float(np.mean(jerks)),
             "eval_steps": float(steps)}
-
-
-def terminal_flags(avs: list[int], hit: bool, collider: int | None, rule: str) -> list[bool]:
-    """Per AV (platoon indices ``avs``), whether its transition of this step is terminal (``train.terminal``, R26).
-
-    Without a collision none is. With one, rule ``colliding`` ends only the transition of the vehicle that ran into
-    its predecessor (``collider``, the rear vehicle of the contact; a human's collision ends no AV's), the others
-    being truncated (the run stops, their values are bootstrapped); if the backend did not name the rear vehicle,
-    every AV's ends. Rule ``all`` ends every AV's transition.
-    """
-    if not hit:
-        return [False] * len(avs)
-    if rule == "all" or collider is None:
-        return [True] * len(avs)
-    return [i == collider for i in avs]
 
 
 class Trainer:
@@ -259,7 +238,7 @@ class Trainer:
         if tcfg.collision_penalty not in ("contact_forever", "none"):
             raise ConfigError(f"config key 'collision_penalty': 'contact_forever' or 'none', got "
                               f"{tcfg.collision_penalty!r}")
-        if tcfg.terminal not in ("colliding", "all"):
+        if tcfg.terminal not in TERMINAL_RULES:
             raise ConfigError(f"config key 'terminal': 'colliding' or 'all', got {tcfg.terminal!r}")
         if tcfg.agent not in AGENTS:
             raise ConfigError(f"config key 'agent': must be one of {', '.join(repr(a) for a in AGENTS)}, got "
@@ -269,66 +248,48 @@ class Trainer:
         self.terminal_penalty = (g / (1.0 - g) * math.log(rc.ttc_floor / rc.ttc_threshold)
                                  if tcfg.collision_penalty == "contact_forever" and g < 1.0 else 0.0)
         self.agent: Agent = make_agent(tcfg.agent, 5, 1, -cfg.av.a_bound, cfg.av.a_bound, td3)
-        self.rng = np.random.default_rng(tcfg.seed)
+        self.env = CarFollowingPlatoonEnv(self.fit_events, self.scenarios, cfg=cfg, terminal=tcfg.terminal,
+                                          terminal_reward=self.terminal_penalty, backend=tcfg.backend, seed=tcfg.seed)
+        """the task: one platoon per episode, event and scenario sampled by its generator seeded with ``seed``"""
+        self._obs: np.ndarray | None = None  # the observations of the episode in progress, once known
         self.episodes = 0
-        self.run: PlatoonRun | None = None
         self.ep_return = 0.0
         self.ep_returns: list[float] = []
         self.log: list[dict[str, Any]] = []
         self.wall_s = 0.0
         self.best: dict[str, Any] | None = None
         """best held-back evaluation so far: fewest collisions, then highest return (its actor is best_policy.pt)"""
-        self._backend: Backend | None = None
-        self._reward = reward_params(cfg)
         self.hparams = {"train": {k: v for k, v in tcfg.__dict__.items() if k != "td3"}, "td3": td3.to_dict(),
                         "config": cfg.to_dict()}
 
     # ------------------------------------------------------------------ episodes
-    def _new_episode(self) -> None:
-        ev = self.fit_events[int(self.rng.integers(len(self.fit_events)))]
-        sc = self.scenarios[int(self.rng.integers(len(self.scenarios)))]
-        self.run = PlatoonRun(ev, sc, self.cfg, self._make_backend())
-        self.ep_return = 0.0
-
-    def _make_backend(self) -> Backend:
-        if self._backend is None:
-            self._backend = make_backend(self.tcfg.backend, self.cfg)
-        return self._backend
+    @property
+    def run(self) -> PlatoonRun | None:
+        """The platoon of the episode in progress (None between episodes)."""
+        return None if self.env.done else self.env.run
 
     def _platoon_step(self) -> None:
-        """One platoon step: every AV acts (with noise), all transitions stored, updates as scheduled."""
-        run = self.run
-        assert run is not None
-        agent, st, avs = self.agent, run.state, run.av_idx
-        obs = [normalised_observation(st, i) for i in avs]
-        acts = agent.act(np.array(obs), explore=True)[:, 0]
-        cmds = [0.0] * st.n_vehicles
-        a_prev = [st.a[i] for i in avs]
-        for j, i in enumerate(avs):
-            cmds[i] = float(acts[j])
-        hit = run.step(cmds)
-        ended = terminal_flags(avs, hit, run.collision_follower, self.tcfg.terminal)
-        for j, i in enumerate(avs):
-            r = step_reward(st, i, a_prev[j], self._reward)
-            self.ep_return += r / len(avs)
-            if ended[j]:  # this AV's episode ends in contact: without this, ending early would beat negative rewards
-                r += self.terminal_penalty
-            agent.observe(np.array(obs[j]), acts[j:j + 1], r, np.array(normalised_observation(st, i)), ended[j])
-            agent.maybe_update()
-        if run.done:
+        """One step of the task: every AV acts (with noise), all transitions stored, updates as scheduled."""
+        env = self.env
+        if env.done:
+            self._obs, _ = env.reset()
+            self.ep_return = 0.0
+        elif self._obs is None:
+            self._obs = env.observations()
+        self._obs, _, _, _, info = explore_step(env, self.agent, self._obs)
+        eq15 = info["eq15_reward"].tolist()  # the return logged is the paper's reward's, as the evaluations'
+        for r in eq15:
+            self.ep_return += r / len(eq15)
+        if env.done:
             self.episodes += 1
             self.ep_returns.append(self.ep_return)
-            self.run = None
 
     # ------------------------------------------------------------------ checkpoints
     def _trainer_state(self) -> dict[str, Any]:
-        ep = None
-        if self.run is not None:
-            st = self.run.state
-            ep = {"event_id": self.run.event.event_id, "scenario": self.run.scenario, "k": st.k, "x": st.x,
-                  "v": st.v, "a": st.a, "ep_return": self.ep_return, "n_nonfinite": self.run.n_nonfinite,
-                  "n_clipped": self.run.n_clipped}
-        return {"format": "akhcfs_sumo.trainer", "version": 1, "rng": self.rng.bit_generator.state,
+        ep = self.env.episode_state()
+        if ep is not None:
+            ep["ep_return"] = self.ep_return
+        return {"format": "akhcfs_sumo.trainer", "version": 1, "rng": self.env.rng.bit_generator.state,
                 "episodes": self.episodes, "ep_returns": self.ep_returns, "log": self.log, "episode": ep,
                 "env_steps": self.agent.env_steps, "wall_s": self.wall_s, "best": self.best,
                 "hparams_hash": hparams_hash(self.hparams)}
@@ -355,20 +316,16 @@ class Trainer:
         if self.agent.env_steps != s["env_steps"]:
             raise CheckpointError(f"{self.out}: checkpoint.pt ({self.agent.env_steps} steps) and trainer_state.json "
                                   f"({s['env_steps']} steps) disagree (interrupted while saving?)")
-        self.rng.bit_generator.state = s["rng"]
+        self.env.rng.bit_generator.state = s["rng"]
         self.episodes, self.ep_returns, self.log, self.wall_s = s["episodes"], s["ep_returns"], s["log"], s["wall_s"]
         self.best = s.get("best")
         ep = s["episode"]
-        self.run = None
-        if ep is not None:
-            by_id = {e.event_id: e for e in self.fit_events}
-            if ep["event_id"] not in by_id:
-                raise CheckpointError(f"{sp}: event {ep['event_id']} is not in the training data")
-            self.run = PlatoonRun(by_id[ep["event_id"]], ep["scenario"], self.cfg, self._make_backend())
-            st = self.run.state
-            st.k, st.x, st.v, st.a = ep["k"], list(ep["x"]), list(ep["v"]), list(ep["a"])
-            self.run.n_nonfinite, self.run.n_clipped = ep["n_nonfinite"], ep["n_clipped"]
-            self.ep_return = ep["ep_return"]
+        try:
+            self.env.restore_episode(ep)
+        except ValueError:
+            raise CheckpointError(f"{sp}: event {ep['event_id']} is not in the training data") from None
+        self._obs = None
+        self.ep_return = ep["ep_return"] if ep is not None else 0.0
 
     # ------------------------------------------------------------------ main loop
     def train(self, until: int | None = None) -> None:
@@ -388,8 +345,6 @@ class Trainer:
             while a.env_steps < target:
                 if stop:
                     raise Terminated() if stop[0] == signal.SIGTERM else KeyboardInterrupt()
-                if self.run is None:
-                    self._new_episode()
                 before = a.env_steps
                 self._platoon_step()
                 bar.update(a.env_steps - before)

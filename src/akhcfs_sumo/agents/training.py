@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -58,6 +58,54 @@ class TrainHistory:
     def to_dict(self) -> dict[str, Any]:
         """Plain dict for JSON."""
         return dataclasses.asdict(self)
+
+
+class Learner(Protocol):
+    """What :func:`explore_step` uses of an agent (:class:`~akhcfs_sumo.agents.td3.TD3Agent` has it)."""
+
+    def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
+        """Actions in env units for a batch of observations."""
+
+    def observe(self, obs: np.ndarray, act: np.ndarray, reward: float, next_obs: np.ndarray,
+                terminated: bool) -> None:
+        """Store one transition."""
+
+    def maybe_update(self, step: int | None = None) -> int:
+        """Gradient steps as scheduled; how many ran."""
+
+
+def explore_step(env: Any, agent: Learner, obs: np.ndarray) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
+    """One step of ``env`` with the agent's exploring actions: every row's transition stored, then its update.
+
+    ``env`` has one row per agent driven by the one policy (:class:`~akhcfs_sumo.envs.car_following.
+    CarFollowingPlatoonEnv`; :class:`OneRow` for a gymnasium env): ``obs`` ``(n, obs_dim)`` in,
+    ``step(actions (n, act_dim))`` returns ``(next_obs, rewards, terminated, truncated, info)`` with one entry per
+    row. Row j's transition ``(obs[j], action[j], rewards[j], next_obs[j], terminated[j])`` is stored (truncated
+    ones as not terminal: their value is bootstrapped), each followed by the agent's scheduled update, in row
+    order. Returns what the step returned.
+    """
+    acts = agent.act(obs, explore=True)
+    next_obs, rewards, terminated, truncated, info = env.step(acts)
+    for j in range(len(acts)):
+        agent.observe(obs[j], acts[j], rewards[j], next_obs[j], bool(terminated[j]))
+        agent.maybe_update()
+    return next_obs, rewards, terminated, truncated, info
+
+
+class OneRow:
+    """A single-agent gymnasium env seen with one row (the form :func:`explore_step` steps).
+
+    ``step(actions (1, act_dim))`` steps the env with ``actions[0]`` and returns its observation ``(1, obs_dim)``,
+    reward, terminated and truncated as one-element sequences and its info.
+    """
+
+    def __init__(self, env: Any) -> None:
+        self.env = env
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, list[float], list[bool], list[bool], dict[str, Any]]:
+        """One step of the env with ``actions[0]``."""
+        obs, r, terminated, truncated, info = self.env.step(actions[0])
+        return np.asarray(obs)[None], [r], [terminated], [truncated], info
 
 
 def run_episodes(env: Any, agent: TD3Agent, episodes: int = 10, seed: int | None = 10_000,
@@ -207,13 +255,12 @@ def train_on_env(env: Any, agent: TD3Agent, total_steps: int, eval_env: Any | No
     t0 = time.perf_counter()
     eval_time = 0.0
     obs, _ = env.reset(seed=agent.cfg.seed if seed is None else seed)
+    one = OneRow(env)
     ep_ret, ep_len = 0.0, 0
     stop = False
     for t in range(1, total_steps + 1):
-        a = agent.act(obs, explore=True)
-        next_obs, r, terminated, truncated, _ = env.step(a)
-        agent.observe(obs, a, r, next_obs, terminated)
-        agent.maybe_update()
+        next_obs, rs, term, trunc, _ = explore_step(one, agent, np.asarray(obs)[None])
+        r, terminated, truncated = rs[0], term[0], trunc[0]
         ep_ret += float(r)
         ep_len += 1
         hist.steps = t
@@ -226,7 +273,7 @@ def train_on_env(env: Any, agent: TD3Agent, total_steps: int, eval_env: Any | No
             if callback is not None and callback(t, agent, hist) is False:
                 stop = True
         else:
-            obs = next_obs
+            obs = next_obs[0]
         if eval_env is not None and (t % eval_every == 0 or (t == total_steps and not hist.eval_steps)):
             te = time.perf_counter()
             rets = evaluate(eval_env, agent, eval_episodes, eval_seed)
