@@ -353,7 +353,8 @@ class Trainer:
                     sps = (a.env_steps - s_seg) / max(now - t_seg, 1e-9)
                     self.wall_s += now - t_seg
                     row = self._evaluate_and_log(sps, writer)
-                    bar.set_postfix(ret=f"{row['eval_mean_return']:.1f}", col=int(row["eval_collisions"]))
+                    if "eval_mean_return" in row:  # none without held-back events
+                        bar.set_postfix(ret=f"{row['eval_mean_return']:.1f}", col=int(row["eval_collisions"]))
                     next_eval += self.tcfg.eval_every
                     t_seg, s_seg = time.perf_counter(), a.env_steps
                 if a.env_steps >= next_ckpt or a.env_steps >= target:

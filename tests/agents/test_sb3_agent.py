@@ -325,3 +325,74 @@ def test_records_without_agent_key_are_td3_trainings(catalogue, tmp_path: Path):
     again = Trainer(TrainConfig(**{**TRAIN, "agent": "td3"}), Config(), cat, tmp_path / "t", progress=False)
     again.resume()
     assert again.agent.env_steps == tr.agent.env_steps
+
+
+# ------------------------------------------------------------------------------------------ the same transitions
+
+
+def test_td3_and_sb3_learn_from_the_same_transitions(catalogue, tmp_path: Path):
+    """One seed: the trainer's environment hands both learners the same transitions (obs, action, reward, next obs,
+    terminal) over the random start, where both act from the same stream; collisions included."""
+    cat = small_catalogue(catalogue)
+    td3 = TD3Config(start_steps=800, update_after=5000, buffer_size=2000)
+    buffers = {}
+    for agent in ("td3", "sb3"):
+        tcfg = TrainConfig(total_steps=800, eval_every=10**6, checkpoint_every=10**6, holdout_fraction=0.0,
+                           agent=agent, td3=td3)
+        tr = Trainer(tcfg, Config(), cat, tmp_path / agent, progress=False)
+        tr.train()
+        buffers[agent] = tr.agent
+    ours, theirs = buffers["td3"].buffer, buffers["sb3"]._buffer
+    n = len(ours)
+    assert n == theirs.size() >= 800
+    rows = ours.data[:n]
+    np.testing.assert_array_equal(rows[:, ours.sl_obs], theirs.observations[:n, 0])
+    np.testing.assert_array_equal(rows[:, ours.sl_act], theirs.actions[:n, 0])  # both normalised to [-1, 1]
+    np.testing.assert_array_equal(rows[:, ours.col_rew], theirs.rewards[:n, 0])
+    np.testing.assert_array_equal(rows[:, ours.sl_next_obs], theirs.next_observations[:n, 0])
+    np.testing.assert_array_equal(rows[:, ours.col_done], theirs.dones[:n, 0])
+    assert rows[:, ours.col_done].sum() >= 2  # collisions happened, and ended the colliders' transitions
+
+
+def test_sb3_learn_on_the_vector_env_stores_the_platoon_envs_transitions(catalogue):
+    """SB3's own loop on CarFollowingSB3VecEnv stores, per AV, the transitions of the platoon env the trainer steps:
+    the same observations, rewards and next observations, terminal (done, not a time limit) where the env's
+    terminal rule says so."""
+    from stable_baselines3 import TD3
+
+    from akhcfs_sumo.envs.car_following import CarFollowingPlatoonEnv
+    from akhcfs_sumo.envs.sb3 import CarFollowingSB3VecEnv
+
+    events, scenarios = list(catalogue.subset("train"))[:3], ["AAA", "HAA"]
+
+    class Recording(CarFollowingSB3VecEnv):
+        sent: list[np.ndarray]
+
+        def step_async(self, actions: np.ndarray) -> None:
+            self.sent.append(np.array(actions))
+            super().step_async(actions)
+
+    venv = Recording(events=events, scenarios=scenarios, seed=0)
+    venv.sent = []
+    model = TD3("MlpPolicy", venv, seed=0, learning_starts=10**6, policy_kwargs={"net_arch": [8]})
+    model.learn(5 * 200)
+    rb, n = model.replay_buffer, len(venv.sent)
+    assert rb.pos == n == 200
+    # the reference: one platoon env per scenario, events drawn as the vector env draws them
+    rng = np.random.default_rng(0)
+    platoons = [CarFollowingPlatoonEnv(events, [sc]) for sc in scenarios]
+    slots = [[0, 1, 2], [3, 4]]
+    obs = [p.reset(options={"event": events[int(rng.integers(3))]})[0] for p in platoons]
+    ended = 0
+    for t in range(n):
+        for g, (p, s) in enumerate(zip(platoons, slots, strict=True)):
+            nxt, r, term, _, _ = p.step(venv.sent[t][s])
+            np.testing.assert_array_equal(rb.observations[t, s], obs[g].astype(np.float32))
+            np.testing.assert_array_equal(rb.rewards[t, s], r.astype(np.float32))
+            np.testing.assert_array_equal(rb.next_observations[t, s], nxt.astype(np.float32))
+            np.testing.assert_array_equal(rb.dones[t, s] * (1 - rb.timeouts[t, s]), term.astype(np.float32))
+            obs[g] = nxt
+            if p.done:
+                ended += int(term.any())
+                obs[g] = p.reset(options={"event": events[int(rng.integers(3))]})[0]
+    assert ended >= 2  # collisions ended some AVs' transitions
