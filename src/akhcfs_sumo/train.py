@@ -1,9 +1,11 @@
 """``make train``: the paper's TD3 training (Section 4.2) on the train split with 3 followers.
 
-Each episode takes a train event and one of the 7 three-follower mixed scenarios (sampled by the trainer's
-seeded generator). Every AV of the platoon runs the same policy with its own exploration noise and every AV
-transition feeds the one replay buffer (parameter sharing). The platoon is stepped by the exact platoon
-model (``tests/test_cosim.py`` shows it equals SUMO to 1e-13 m), or by SUMO with ``backend: sumo``.
+The task is :class:`~akhcfs_sumo.envs.car_following.CarFollowingPlatoonEnv`: each episode takes a train event and
+one of the 7 three-follower mixed scenarios (sampled by the environment's generator, seeded with ``seed``), every AV
+of the platoon runs the same policy with its own exploration noise and every AV transition feeds the one replay
+buffer (parameter sharing, :func:`~akhcfs_sumo.agents.training.explore_step`); a collision ends the transitions the
+``terminal`` rule names (R26). The platoon is stepped by the exact platoon model (``tests/test_cosim.py`` shows it
+equals SUMO to 1e-13 m), or by SUMO with ``backend: sumo``.
 
 Held-back train events (``holdout_fraction``) are evaluated noise-free at intervals in all 7 scenarios.
 Logs: TensorBoard scalars (if tensorboard is installed), ``train_log.csv``, ``learning_curve.png`` and
@@ -15,9 +17,9 @@ counters, and the episode in progress; ``--resume`` continues bit for bit.
 
 The learner is ``train.agent``: ``td3`` (the package's :class:`~akhcfs_sumo.agents.td3.TD3Agent`, the default) or
 ``sb3`` (Stable-Baselines3's TD3 through :class:`~akhcfs_sumo.agents.sb3_td3.SB3TD3Agent`, the optional ``sb3``
-extra), with the same ``td3`` hyperparameters; everything else (episodes, terminal rule, evaluations, snapshots,
-checkpoints) is the trainer's own. A record without an ``agent`` key (made before the switch) is a ``td3`` training
-(:func:`hparams_hash`).
+extra), with the same ``td3`` hyperparameters; everything else (the environment and its terminal rule, evaluations,
+snapshots, checkpoints) is the trainer's own, so both learn from the same transitions. A record without an
+``agent`` key (made before the switch) is a ``td3`` training (:func:`hparams_hash`).
 
 The trainer changes no process-wide torch setting: ``akhcfs train`` (``cli/train.py``) asks for one thread and
 flushed subnormals with :func:`akhcfs_sumo.agents.td3.configure_torch` before it builds one; so should any other
@@ -80,9 +82,10 @@ class TrainConfig:
     """terminal reward added at a collision: 'contact_forever' = gamma/(1-gamma) x the contact safety reward
     log(ttc_floor/2.7) (the value of staying in contact), or 'none' (the paper's reward only); R25"""
     terminal: str = "colliding"
-    """which transitions a collision ends: 'colliding' (only the AV that ran into its predecessor; the others are
-    truncated: stored as not terminal, so their value is bootstrapped) or 'all' (every AV of the platoon, as the
-    shipped policy was trained; with all rewards negative it raises the value of the AVs not involved); R26"""
+    """which transitions a collision ends (the environment's ``terminal`` rule): 'colliding' (only the AV that ran
+    into its predecessor; the others are truncated: stored as not terminal, so their value is bootstrapped) or 'all'
+    (every AV of the platoon, the paper's literal reading, as the policy shipped before 2026-12-17 was trained; with
+    all rewards negative it raises the value of the AVs not involved); R26"""
     agent: str = "td3"
     """the learner: 'td3' (the package's TD3Agent) or 'sb3' (Stable-Baselines3's TD3, the optional sb3 extra, with
     the same td3 hyperparameters: akhcfs_sumo.agents.sb3_td3)"""

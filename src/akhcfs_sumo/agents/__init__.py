@@ -4,11 +4,20 @@ from akhcfs_sumo.agents.networks import NumpyActor
 from akhcfs_sumo.agents.replay import ReplayBuffer
 from akhcfs_sumo.agents.td3 import TD3Agent, configure_torch
 from akhcfs_sumo.agents.td3_config import TD3Config
-from akhcfs_sumo.agents.training import BestCheckpoint, PolicySnapshots, TrainHistory, evaluate, train_on_env
+from akhcfs_sumo.agents.training import (
+    BestCheckpoint,
+    OneRow,
+    PolicySnapshots,
+    TrainHistory,
+    evaluate,
+    explore_step,
+    train_on_env,
+)
 
 __all__ = [
     "BestCheckpoint",
     "NumpyActor",
+    "OneRow",
     "PolicySnapshots",
     "ReplayBuffer",
     "TD3Agent",
@@ -16,5 +25,6 @@ __all__ = [
     "TrainHistory",
     "configure_torch",
     "evaluate",
+    "explore_step",
     "train_on_env",
 ]

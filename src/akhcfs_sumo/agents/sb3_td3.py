@@ -1,15 +1,15 @@
 """Stable-Baselines3's TD3 behind the interface the trainer uses from :class:`~akhcfs_sumo.agents.td3.TD3Agent`.
 
 ``train.agent: sb3`` (:class:`akhcfs_sumo.train.TrainConfig`) makes the car-following trainer learn with
-:class:`SB3TD3Agent`: the environment, the episode sampling, the R26 terminal rule, the held-back evaluations, the
+:class:`SB3TD3Agent`: the environment (its episode sampling and R26 terminal rule), the held-back evaluations, the
 snapshots and the checkpoint selection stay the trainer's own; only the learner differs. This module imports
 Stable-Baselines3 (the optional ``sb3`` extra); the trainer loads it only for ``sb3``, through
 :func:`akhcfs_sumo.train.sb3_agent_class`, which names the extra where SB3 does not import. The learning is SB3's:
 its ``TD3Policy`` (actor, twin critics, their targets and Adam optimisers), its ``ReplayBuffer`` and its
 ``TD3.train(gradient_steps, batch_size)`` (TD targets, clipped double Q, target-policy smoothing, the delayed actor
 and Polyak updates, counted by its ``_n_updates``). SB3's ``learn`` / ``collect_rollouts`` loop is not used: the
-trainer steps a platoon of several AVs that share one policy and feeds every AV's transition to :meth:`observe`,
-exactly as it does for ``TD3Agent``.
+trainer steps a platoon of several AVs that share one policy and feeds every AV's transition to :meth:`observe`
+(:func:`~akhcfs_sumo.agents.training.explore_step`), exactly as it does for ``TD3Agent``.
 
 The :class:`~akhcfs_sumo.agents.td3_config.TD3Config` maps onto SB3 as follows (``TD3Agent``'s behaviour in
 brackets where the adapter, not SB3, implements it):

@@ -160,7 +160,7 @@ class Candidate:
     step: int
     """env step of the snapshot"""
     failures: int
-    """held-back episodes that failed (default: ended by ``terminated``, a collision in the car-following env)"""
+    """held-back episodes that failed (default: ended by ``terminated`` or a collision, ``info["collision"]``)"""
     mean_return: float
     """mean noise-free return of the held-back episodes"""
     path: str | None
@@ -168,8 +168,11 @@ class Candidate:
 
 
 def _ended_by_termination(terminated: bool, info: dict[str, Any]) -> bool:
-    """The default failure: the episode ended by ``terminated`` (the car-following env's collision)."""
-    return terminated
+    """The default failure: the episode ended by ``terminated``, or by a collision (``info["collision"]``).
+
+    In the car-following env a collision the ego did not cause is ``truncated`` under the default terminal rule.
+    """
+    return bool(terminated or info.get("collision", False))
 
 
 class BestCheckpoint:
@@ -177,11 +180,11 @@ class BestCheckpoint:
 
     Rule (:attr:`RULE`): the fewest failed episodes, then the highest mean noise-free return; a tie keeps the
     earlier snapshot. An episode failed when ``failed(terminated, last info)`` says so (default: it ended by
-    ``terminated``, which the car-following env does only at a collision). Episode i resets with ``seed + i``, the
-    same starts for every candidate: give an env over held-back events (e.g. ``CarFollowingEnv(events=held)``).
-    A new best is written to ``path`` by ``save(agent, path)`` (default: a car-following policy file of an agent
-    trained on observations ``obs``) with ``<path>.json`` (the rule, the best and every candidate);
-    :attr:`best_actor` keeps the best weights in memory either way.
+    ``terminated`` or with ``info["collision"]``, the car-following env's collisions). Episode i resets with
+    ``seed + i``, the same starts for every candidate: give an env over held-back events (e.g.
+    ``CarFollowingEnv(events=held)``). A new best is written to ``path`` by ``save(agent, path)`` (default: a
+    car-following policy file of an agent trained on observations ``obs``) with ``<path>.json`` (the rule, the best
+    and every candidate); :attr:`best_actor` keeps the best weights in memory either way.
     """
 
     RULE = "fewest failed held-back episodes (collisions), then highest mean noise-free return; ties: the earlier"

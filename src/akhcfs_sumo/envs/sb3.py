@@ -2,7 +2,8 @@
 
 :class:`CarFollowingSB3VecEnv` is :class:`~akhcfs_sumo.envs.car_following.CarFollowingVecEnv` (one slot per AV of
 every platoon, all driven by the policy being trained, as the evaluation drives them) as an SB3 ``VecEnv``, so an
-off-policy algorithm stores every AV's own transition (parameter sharing)::
+off-policy algorithm stores every AV's own transition (parameter sharing), terminal by the environment's ``terminal``
+rule (the others of a collision are ``TimeLimit.truncated``, which SB3 bootstraps)::
 
     from stable_baselines3 import TD3
     from akhcfs_sumo.envs.sb3 import CarFollowingSB3VecEnv
