@@ -50,7 +50,8 @@ from akhcfs_sumo.agents.td3 import TD3Agent
 from akhcfs_sumo.agents.td3_config import TD3Config
 from akhcfs_sumo.agents.training import explore_step
 from akhcfs_sumo.config import Config, config_hash
-from akhcfs_sumo.data.events import Catalogue, Event
+from akhcfs_sumo.data.event import Event
+from akhcfs_sumo.data.events import Catalogue
 from akhcfs_sumo.envs.car_following import TERMINAL_RULES, CarFollowingPlatoonEnv
 from akhcfs_sumo.errors import CheckpointError, ConfigError, Terminated, UserError
 from akhcfs_sumo.io import atomic_write_bytes, atomic_write_text

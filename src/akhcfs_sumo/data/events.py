@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from akhcfs_sumo.data import validate
-from akhcfs_sumo.data.event import Event as Event  # the environment and the trainer import it from here
+from akhcfs_sumo.data.event import Event
 from akhcfs_sumo.errors import DataError, one_line
 from akhcfs_sumo.io import atomic_write_bytes
 

@@ -20,7 +20,8 @@ from gymnasium import spaces
 
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.controllers.cacc import CACCController
-from akhcfs_sumo.data.events import Catalogue, Event, load_catalogue
+from akhcfs_sumo.data.event import Event
+from akhcfs_sumo.data.events import Catalogue, load_catalogue
 from akhcfs_sumo.errors import ConfigError
 from akhcfs_sumo.mdp import normalised_observation, observation, reward_params, step_reward
 from akhcfs_sumo.paths import DEFAULT_CATALOGUE
