@@ -226,6 +226,9 @@ def test_quick_study_extension_and_diagnosis(quick_study):
     assert "not the paper's algorithm" in md and f"over the {len(table)} policies" in md
     assert main(["study", "--extension", "--out", str(out), "--workers", "2", "--no-progress"]) == 0
     assert json.loads((out / "extension" / "extension.json").read_text())["n_runs_now"] == 0  # all reused
+    assert main(["study", "--extension", "--policies", "no_such_policy", "--out", str(out), "--no-progress"]) == 2
+    assert main(["study", "--extension", "--policies", distinct[0], "--out", str(out), "--no-progress"]) == 0
+    assert f"Only 1 of the study's {len(distinct)} distinct" in (out / "extension" / "extension.md").read_text()
     assert main(["study", "--diagnose", "--out", str(out), "--no-progress"]) == 0
     assert (out / "diagnosis" / "diagnosis.md").read_text().startswith("# Why AK-HCFS fails")
 

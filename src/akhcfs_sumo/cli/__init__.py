@@ -280,6 +280,8 @@ def add_study_parser(sub: Any) -> argparse.ArgumentParser:
     st.add_argument("--extension", action="store_true",
                     help="only run the project's extension AK-HCFS+SF with every project policy of a finished study "
                          "and compare it with AK-HCFS and TD3 alone, into <study>/extension/ (resumable)")
+    st.add_argument("--policies", default=None, metavar="NAMES",
+                    help="with --extension: only these policies (comma-separated, e.g. d500_best,d500_mid)")
     st.add_argument("--no-progress", action="store_true", help="no progress bars (the phase lines stay)")
     st.set_defaults(func=Command("study"))
     return st

@@ -32,7 +32,8 @@ def run(args: argparse.Namespace) -> int:
         from akhcfs_sumo.study.extension import run_extension
 
         page = run_extension(args.out or str(RESULTS_DIR / "study"), workers=args.workers, backend=args.backend,
-                             batch=args.batch, progress=not args.no_progress)
+                             batch=args.batch, progress=not args.no_progress,
+                             policies=[x.strip() for x in args.policies.split(",")] if args.policies else None)
         print(f"study --extension: {page}")
         return 0
     if args.steps is not None and args.steps < 1:

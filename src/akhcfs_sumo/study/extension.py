@@ -84,14 +84,20 @@ def extension_markdown(table: pd.DataFrame, record: dict[str, Any]) -> str:
                   "AK-HCFS+SF rescued", "AK-HCFS+SF harmed", "AK-HCFS+SF vs TD3", "AK-HCFS+SF vs AK-HCFS"], rows), "",
         f"Verdicts over the {len(table)} policies: against TD3 alone {count('sf_vs_td3')}; against AK-HCFS "
         f"{count('sf_vs_akhcfs')}.", "",
+        *([f"Only {len(table)} of the study's {record['n_policies_distinct']} distinct project policies have run "
+           "(`--policies`): the rest of the spectrum is not compared here yet.", ""]
+          if len(table) < record["n_policies_distinct"] else []),
         "## Provenance", "",
         f"Code `{record['code_version']}`, data version `{record['data_version']}`, {record['n_runs_now']} "
         f"AK-HCFS+SF runs run by this invocation, wall {record['wall_s']:.0f} s; the sweeps under `extension/`.", ""])
 
 
 def run_extension(study_dir: str | Path, *, workers: int = 2, backend: str = "process", batch: int | None = None,
-                  progress: bool = True) -> Path:
-    """Run (or resume) AK-HCFS+SF across a finished study's policies and write ``<study>/extension/``."""
+                  progress: bool = True, policies: list[str] | None = None) -> Path:
+    """Run (or resume) AK-HCFS+SF across a finished study's policies and write ``<study>/extension/``.
+
+    ``policies`` (names) limits it to some of the distinct project policies; the page then says which ran.
+    """
     out = Path(study_dir)
     if not (out / "study.json").is_file():
         raise UserError(f"{out / 'study.json'} does not exist: run `akhcfs study` for this folder first")
@@ -116,7 +122,13 @@ def run_extension(study_dir: str | Path, *, workers: int = 2, backend: str = "pr
                           "data_info": {"data": "data/catalogue", "data_version": cat.data_version, "split": "test"}}
     if batch is not None:
         kw["batch"] = batch
-    for p in project_policies(info):
+    every = project_policies(info)
+    chosen = every if policies is None else [p for p in every if p["name"] in set(policies)]
+    unknown = sorted(set(policies or []) - {p["name"] for p in every})
+    if unknown:
+        raise UserError(f"--policies: {', '.join(unknown)} not among the study's distinct project policies "
+                        f"({', '.join(p['name'] for p in every)})")
+    for p in chosen:
         folder = out / "extension" / p["name"]
         s = evaluate_policy(out / "policies" / f"{p['name']}.pt", events, scenarios, folder, (EXTENSION,), **kw)
         n_now += int(s.get("n_run_now", 0))
@@ -125,7 +137,8 @@ def run_extension(study_dir: str | Path, *, workers: int = 2, backend: str = "pr
     table = pd.DataFrame(rows, columns=COLUMNS)
     record = {"command": "study --extension", "created": now_iso(), "code_version": code_version(),
               "study": shown_path(out), "data_version": cat.data_version, "n_events": len(events),
-              "n_scenarios": len(scenarios), "n_runs_now": n_now, "wall_s": round(time.perf_counter() - t0, 1)}
+              "n_scenarios": len(scenarios), "n_runs_now": n_now, "n_policies_distinct": len(every),
+              "wall_s": round(time.perf_counter() - t0, 1)}
     dest = out / "extension"
     atomic_write_text(dest / "extension.csv", table.to_csv(index=False))
     atomic_write_json(dest / "extension.json", {**record, "rows": table.to_dict(orient="records")})
