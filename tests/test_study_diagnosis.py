@@ -25,6 +25,7 @@ from akhcfs_sumo.study.diagnosis import (
     runs_to_trace,
     summary,
     trace_run,
+    write_page,
 )
 from akhcfs_sumo.vehicles.platoon import PlatoonState
 
@@ -152,3 +153,22 @@ def test_trace_run_reads_the_window_before_the_contact(contact, monkeypatch):
     wrong = TracedRun(**{**job.__dict__, "contact_step": job.contact_step + 1})
     with pytest.raises(UserError, match="does not collide at step"):
         trace_run(wrong, ev, SHIPPED)
+
+
+def test_write_page_writes_the_tables_the_figure_and_the_finding(tmp_path):
+    rows = []
+    for policy, role, n in (("d500_a", "failure", 0), ("s1", "rescue", 1)):
+        for stc in range(30, 0, -1):
+            rows.append({"policy": policy, "role": role, "scenario": "AAAA", "event_id": "e0", "ego": 2,
+                         "k": 100 - stc, "steps_to_contact": stc, "N": n, "H": 0.9, "a_td3": 1.0, "a_cacc": 0.0,
+                         "a": 1.0, "front_error_m": 0.1 * stc, "td3_branch_min_gap": -1.0 if stc < 5 else 2.0,
+                         "gap": 3.0, "gap_after_m": 1.0, "unavoidable_steps": 12.0 if role == "failure" else math.nan})
+    record = {"code_version": "abc", "study": "s", "horizon": 10, "policies": {"d500_a": "f" * 64, "s1": "0" * 64},
+              "wall_s": 1.0}
+    page = write_page(tmp_path, pd.DataFrame(rows), record)
+    md = page.read_text()
+    assert "| d500_a | failure | 1 | 30 | 1.000 |" in md and "## Finding" in md
+    assert "- **d500_a**: TD3 alone: N = 0 in 100% of the decisions (reference 0%)" in md
+    assert "seen too late: in 100% of the runs" in md  # first warned 4 steps before, unavoidable from 12
+    assert (tmp_path / "diagnosis" / "diagnosis.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len(pd.read_csv(tmp_path / "diagnosis" / "decisions.csv")) == 60

@@ -139,8 +139,6 @@ def check_clean_for_committed(folder: Path, what: str = "results") -> None:
 
 def shown_path(path: Path) -> str:
     """``path`` relative to the checkout where it lies inside it (as committed records name folders), else as given."""
-    from akhcfs_sumo.paths import REPO_ROOT
-
     try:
         return str(Path(path).resolve().relative_to(REPO_ROOT.resolve()))
     except ValueError:

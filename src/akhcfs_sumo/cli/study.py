@@ -13,6 +13,8 @@ from akhcfs_sumo.cli.evaluate import parse_seeds
 from akhcfs_sumo.errors import UserError
 from akhcfs_sumo.paths import RESULTS_DIR
 from akhcfs_sumo.study import StudySettings, run_study
+from akhcfs_sumo.study.diagnosis import run_diagnosis
+from akhcfs_sumo.study.extension import run_extension
 
 DEFAULT_SEEDS = "0-4"
 """the training seeds of the study (at least 5, so that a claim rests on several seeds)"""
@@ -23,14 +25,10 @@ QUICK_SEEDS = "0-1"
 def run(args: argparse.Namespace) -> int:
     """Run or continue the study; 1 if any run of its sweeps failed (rerun to retry them)."""
     if args.diagnose:
-        from akhcfs_sumo.study.diagnosis import run_diagnosis
-
         page = run_diagnosis(args.out or str(RESULTS_DIR / "study"), progress=not args.no_progress)
         print(f"study --diagnose: {page}")
         return 0
     if args.extension:
-        from akhcfs_sumo.study.extension import run_extension
-
         page = run_extension(args.out or str(RESULTS_DIR / "study"), workers=args.workers, backend=args.backend,
                              batch=args.batch, progress=not args.no_progress,
                              policies=[x.strip() for x in args.policies.split(",")] if args.policies else None)

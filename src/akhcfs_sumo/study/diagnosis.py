@@ -18,7 +18,11 @@ and the smallest bumper gap the TD3-only branch predicted over those M steps (th
 
 from __future__ import annotations
 
+import hashlib
+import io
 import json
+import sys
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +30,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from matplotlib.figure import Figure
 
 from akhcfs_sumo.config import Config, build_config
 from akhcfs_sumo.controllers import make_controller
@@ -38,9 +43,12 @@ from akhcfs_sumo.controllers.lookahead import (
 )
 from akhcfs_sumo.controllers.td3 import load_policy
 from akhcfs_sumo.data.event import Event
+from akhcfs_sumo.data.events import load_catalogue
 from akhcfs_sumo.errors import UserError
-from akhcfs_sumo.io import atomic_write_json, atomic_write_text
+from akhcfs_sumo.io import atomic_write_bytes, atomic_write_json, atomic_write_text
+from akhcfs_sumo.paths import DEFAULT_CATALOGUE
 from akhcfs_sumo.policy import actor_action, actor_workspace
+from akhcfs_sumo.provenance import check_clean_for_committed, code_version, now_iso, shown_path
 from akhcfs_sumo.sim.backend import make_backend
 from akhcfs_sumo.sim.run import run_event
 from akhcfs_sumo.stress import last_avoidable_step
@@ -291,18 +299,14 @@ def _md(df: pd.DataFrame) -> str:
 
 def write_page(study_dir: Path, decisions: pd.DataFrame, record: dict[str, Any]) -> Path:
     """``<study>/diagnosis/``: diagnosis.md (generated), decisions.csv, summary.csv, diagnosis.json, diagnosis.png."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     out = study_dir / "diagnosis"
     out.mkdir(parents=True, exist_ok=True)
     table = summary(decisions, int(record["horizon"]))
     atomic_write_text(out / "decisions.csv", decisions.to_csv(index=False, float_format="%.6g"))
     atomic_write_text(out / "summary.csv", table.to_csv(index=False, float_format="%.6g"))
     atomic_write_json(out / "diagnosis.json", {**record, "summary": table.to_dict(orient="records")})
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    fig = Figure(figsize=(10, 3.6))
+    axes = fig.subplots(1, 2)
     labels = [f"{r.policy}\n({r.role})" for r in table.itertuples()]
     axes[0].bar(labels, table["share_N0"], color=["C3" if r == "failure" else "C0" for r in table["role"]])
     axes[0].set_ylabel("share of decisions with N = 0 (TD3 alone)")
@@ -315,8 +319,9 @@ def write_page(study_dir: Path, decisions: pd.DataFrame, record: dict[str, Any])
     for ax in axes:
         ax.tick_params(axis="x", labelsize=7)
     fig.tight_layout()
-    fig.savefig(out / "diagnosis.png", dpi=110)
-    plt.close(fig)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    atomic_write_bytes(out / "diagnosis.png", buf.getvalue())
     ref = table[table["role"] == "rescue"]["policy"].tolist()
     lines = [
         "# Why AK-HCFS fails with the policy_delay-500 policies: decision traces before the contacts", "",
@@ -354,14 +359,6 @@ def write_page(study_dir: Path, decisions: pd.DataFrame, record: dict[str, Any])
 
 def run_diagnosis(study_dir: str | Path, progress: bool = True) -> Path:
     """``akhcfs study --diagnose``: trace a finished study's d500 failures and write ``<study>/diagnosis/``."""
-    import hashlib
-    import sys
-    import time
-
-    from akhcfs_sumo.data.events import load_catalogue
-    from akhcfs_sumo.paths import DEFAULT_CATALOGUE
-    from akhcfs_sumo.provenance import check_clean_for_committed, code_version, now_iso, shown_path
-
     out = Path(study_dir)
     need = [out / "study.json", out / "rescue.csv"]
     for p in need:
