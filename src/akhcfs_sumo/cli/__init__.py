@@ -26,6 +26,7 @@ bench          ``akhcfs_sumo.cli.bench:run``               the benchmarks
 scenarios      ``akhcfs_sumo.cli.scenarios:run``           the scenario names
 export-policy  ``akhcfs_sumo.cli.export:run``              an SB3 model / torch MLP as a policy file (torch)
 study          ``akhcfs_sumo.cli.study:run``               the TD3 spectrum study (training, sweeps, tables)
+benchmark      ``akhcfs_sumo.cli.benchmark:run``           a versioned suite's runs and the score card
 =============  ==========================================  =================================================
 
 :data:`COMMANDS` is the one place where commands are loaded lazily: the parser sets each subcommand's ``func`` to
@@ -72,6 +73,7 @@ COMMANDS: dict[str, str] = {
     "scenarios": "akhcfs_sumo.cli.scenarios:run",
     "export-policy": "akhcfs_sumo.cli.export:run",
     "study": "akhcfs_sumo.cli.study:run",
+    "benchmark": "akhcfs_sumo.cli.benchmark:run",
 }
 """Each subcommand -> ``module:function`` that implements it (``function(args) -> int``), imported when it runs."""
 
@@ -302,6 +304,42 @@ def add_realism_parser(sub: Any) -> argparse.ArgumentParser:
     return r
 
 
+def add_benchmark_parser(sub: Any) -> argparse.ArgumentParser:
+    """Add the ``benchmark`` subcommand (``akhcfs benchmark``, docs/benchmark.md)."""
+    bm: argparse.ArgumentParser = sub.add_parser(
+        "benchmark", help="score a controller on a versioned suite (cf-v1): its runs, then card.json and card.md",
+        description="Runs the suite's runs (tracks nominal: the test events of I-80, US-101 and OpenACC; stress: the "
+                    "stress events; x 15 scenarios) of a controller and of the reference beside it, one resumable "
+                    "sweep folder per track and site under <out>/<suite>/<name>/, and writes the score card there. "
+                    "A suite whose data versions, SUMO major.minor or configuration digest differ from the "
+                    "installation is refused (--off-suite: run and mark the card).")
+    bm.add_argument("--controller", default=None, metavar="NAME", help="the controller entered (a registered name)")
+    bm.add_argument("--suite", default="cf-v1", metavar="ID", help="a shipped suite id or a suite file (default cf-v1)")
+    bm.add_argument("--tracks", default=None, help="comma list of tracks (default: every track with runs)")
+    bm.add_argument("--events", type=int, default=None, metavar="N",
+                    help="only the first N events of every site (a smoke subset; the card says partial)")
+    bm.add_argument("--scenarios", default=None, help="only these of the suite's scenarios (comma list; partial)")
+    bm.add_argument("--reference", default="cacc", metavar="NAME", help="the paired reference controller (cacc)")
+    bm.add_argument("--name", default=None, help="the entry's folder and card name (default the controller's)")
+    bm.add_argument("--out", default=None, metavar="DIR", help="benchmarks folder (default experiments/results/"
+                                                               "benchmark)")
+    bm.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="worker processes")
+    bm.add_argument("--backend", choices=SWEEP_BACKENDS, default="process", help="process (multiprocessing) or ray")
+    bm.add_argument("--batch", type=int, default=BATCH_SLOTS, metavar="B",
+                    help=f"runs each worker steps together in one SUMO simulation (default {BATCH_SLOTS})")
+    bm.add_argument("--plugin", action="append", default=[], metavar="MODULE",
+                    help="import this module here and in every worker (e.g. one registering a controller)")
+    bm.add_argument("--off-suite", action="store_true",
+                    help="run even where the installation does not match the suite; the card is marked off-suite")
+    bm.add_argument("--make-suite", default=None, metavar="ID",
+                    help="only generate suite ID from the installation into the package's suite folder (a new "
+                         "version; an existing id that would change is refused)")
+    bm.add_argument("--no-progress", action="store_true", help="no progress bars")
+    _add_policy(bm)
+    bm.set_defaults(func=Command("benchmark"), overrides=[])
+    return bm
+
+
 SITE_SWEEPS = ("evaluation", "evaluation_us101", "evaluation_openacc")
 """the evaluations of the three shipped sites (I-80, US-101, OpenACC), the default of ``akhcfs sites --names``"""
 
@@ -491,6 +529,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_sites_parser(sub)
     add_realism_parser(sub)
     add_study_parser(sub)
+    add_benchmark_parser(sub)
 
     bn = sub.add_parser("bench", help="run the benchmarks (writes benchmarks/results.json and RESULTS.md)")
     bn.add_argument("--quick", action="store_true",
