@@ -39,7 +39,7 @@ import numpy as np
 import pandas as pd
 
 from akhcfs_sumo.report.tables import stress_tables, truthy
-from akhcfs_sumo.study.stats import EventBootstrap, Estimate, collision_runs, paired_metric_row, rescue_row
+from akhcfs_sumo.study.stats import Estimate, EventBootstrap, collision_runs, paired_metric_row, rescue_row
 from akhcfs_sumo.suite.definition import STRESS_SITE
 from akhcfs_sumo.sweep import load_tables
 
@@ -83,7 +83,8 @@ def weighted_percentile(boot: EventBootstrap, df: pd.DataFrame, column: str, q: 
     def pick(w: np.ndarray) -> np.ndarray:
         cum = np.cumsum(w, axis=-1)
         reach = cum * 100 >= q * cum[..., -1:]
-        return vs[np.argmax(reach, axis=-1)]
+        picked: np.ndarray = vs[np.argmax(reach, axis=-1)]
+        return picked
 
     value = float(pick(np.ones(vs.size)))
     w = boot.weights[:, ev[order]]

@@ -169,8 +169,8 @@ def suite_text(suite: dict[str, Any]) -> str:
         if isinstance(obj, dict) and obj and not all(isinstance(v, str | int | float | bool) for v in obj.values()):
             items = [f"{inner}{json.dumps(k)}: {dump(v, indent + 1)}" for k, v in obj.items()]
             return "{\n" + ",\n".join(items) + f"\n{pad}}}"
-        if isinstance(obj, list) and len(obj) > 1 and any(isinstance(v, dict | list) for v in obj) or (
-                isinstance(obj, list) and len(obj) > 16):
+        if isinstance(obj, list) and (len(obj) > 16 or (len(obj) > 1 and any(isinstance(v, dict | list)
+                                                                              for v in obj))):
             return "[\n" + ",\n".join(inner + json.dumps(v) for v in obj) + f"\n{pad}]"
         return json.dumps(obj)
     return dump(suite, 0) + "\n"

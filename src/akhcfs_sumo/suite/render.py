@@ -65,7 +65,7 @@ def card_markdown(card: dict[str, Any]) -> str:
         if any("avoidable_runs" in sites[s]["entry"] for s in names):
             rows.append(["runs on avoidable stress events", *(fmt(sites[s]["entry"].get("avoidable_runs"))
                                                               for s in names)])
-        lines += _table(["", *names], rows) + [""]
+        lines += [*_table(["", *names], rows), ""]
         if ref and all("paired" in sites[s] for s in names):
             lines += [f"Paired with `{ref}` (same event, scenario, seed; entry - reference):", ""]
             prow = [["run pairs", *(fmt(sites[s]["paired"]["pairs"]) for s in names)],
@@ -73,5 +73,5 @@ def card_markdown(card: dict[str, Any]) -> str:
                                                      f"{sites[s]['paired']['entry_collisions']}" for s in names)],
                     *([k, *(cell(sites[s]["paired"][k]) for s in names)] for k in ("rescued", "harmed", "net")),
                     *([f"diff {m}", *(cell(sites[s]["paired"][m]) for s in names)] for m in PAIRED_METRICS)]
-            lines += _table(["", *names], prow) + [""]
+            lines += [*_table(["", *names], prow), ""]
     return "\n".join(lines) + "\n"

@@ -1,8 +1,8 @@
 """A suite's runs of one entry (a controller) and its reference, through the sweep, one folder per track and site.
 
 :func:`benchmark_plan` turns a suite, the tracks and an optional subset (the first N events of every site, some of
-the suite's scenarios) into :class:`SweepSpec`\\ s: per track and site the events, scenarios and seeds, checked to be
-runs the suite lists (a run outside the suite is refused, never mixed in). :func:`run_benchmark` runs each with
+the suite's scenarios) into :class:`SweepSpec` objects: per track and site the events, scenarios and seeds, checked to
+be runs the suite lists (a run outside the suite is refused, never mixed in). :func:`run_benchmark` runs each with
 :func:`akhcfs_sumo.sweep.run_sweep` into ``<entry folder>/<track>_<site>/`` (``stress/`` for the stress track),
 the entry's controller and the reference controller side by side in one sweep (so every pair of runs comes from
 the same folder); the sweep's content keys make a rerun reuse every finished run, and an interrupted benchmark
