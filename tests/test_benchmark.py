@@ -6,13 +6,18 @@
   one line (exit status 2), or, with ``--off-suite``, run with the card marked;
 * a smoke benchmark of CACC (2 events per site, 2 scenarios, tracks nominal and stress, TD3 as the reference): every
   number of its card equals what its sweep folders' runs.csv / results.csv give, every interval holds its value;
-  a rerun reuses every run and writes the same numbers.
+  a rerun reuses every run and writes the same numbers;
+* a controller registered by a plugin module and TD3 with a policy file each get a card.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import os
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +26,7 @@ import pandas as pd
 import pytest
 
 from akhcfs_sumo.cli import main
+from akhcfs_sumo.paths import CONTROLLERS_DIR, REPO_ROOT
 from akhcfs_sumo.report.tables import truthy
 from akhcfs_sumo.scenarios import mixed_scenarios
 from akhcfs_sumo.suite import Run, SuiteError, available_suites, build_suite, load_suite, suite_text, write_suite
@@ -167,7 +173,7 @@ def test_card_numbers_are_those_of_its_sweep_folders(smoke: dict[str, Any]) -> N
     assert card["suite_digest"] and card["code_version"] and card["versions"]["libsumo"].startswith("1.28")
     assert set(card["tracks"]) == {"nominal", "stress"} and list(card["tracks"]["nominal"]) == list(SITES)
     for track, sites in card["tracks"].items():
-        for site, sec in sites.items():
+        for sec in sites.values():
             folder = smoke["entry"] / sec["folder"]
             runs, res = pd.read_csv(folder / "runs.csv"), pd.read_csv(folder / "results.csv")
             assert sec["events"] == 2 and sec["scenarios"] == ["HAAA", "AAAA"]
@@ -187,3 +193,35 @@ def test_rerun_reuses_every_run(smoke: dict[str, Any]) -> None:
         for site in first[track]:
             for part in ("entry", "reference", "paired"):
                 assert first[track][site][part] == again[track][site][part]
+
+
+PLUGIN = '''
+from akhcfs_sumo.controllers import register
+from akhcfs_sumo.controllers.cacc import CACCController
+
+
+@register("gentle")
+class Gentle(CACCController):
+    name = "gentle"
+
+    def act(self, state, ego):
+        return 0.9 * super().act(state, ego)
+'''
+
+
+def test_plugin_and_policy_file_entries_get_cards(tmp_path: Path) -> None:
+    (tmp_path / "gentle_controller.py").write_text(PLUGIN)
+    out = tmp_path / "out"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO_ROOT / "src"), str(tmp_path)]))
+    small = ["--events", "1", "--scenarios", "AAAA", "--tracks", "stress", "--out", str(out), "--no-progress"]
+    p = subprocess.run([sys.executable, "-m", "akhcfs_sumo.cli", "benchmark", "--controller", "gentle", "--plugin",
+                        "gentle_controller", *small], capture_output=True, text=True, timeout=600, env=env)
+    assert p.returncode == 0, p.stderr
+    card = json.loads((out / "cf-v1" / "gentle" / "card.json").read_text())
+    assert card["entry"]["plugins"] == ["gentle_controller"] and card["entry"]["reference"] == "cacc"
+    assert card["tracks"]["stress"]["stress"]["paired"]["pairs"] == 1
+    policy = str(CONTROLLERS_DIR / "td3_policy.pt")
+    assert main(["benchmark", "--controller", "td3", "--policy", policy, "--name", "td3_file", *small]) == 0
+    card = json.loads((out / "cf-v1" / "td3_file" / "card.json").read_text())
+    assert card["entry"]["controller"] == "td3" and card["entry"]["policy"] == "controllers/td3_policy.pt"
+    assert card["entry"]["policy_digest"] == hashlib.sha256(Path(policy).read_bytes()).hexdigest()[:16]
