@@ -54,6 +54,11 @@ def test_committed_suite_is_the_generators_output() -> None:
     assert {Run.parse("stress", r).event_id for r in stress} == {e["id"] for e in suite["stress"]["events"]}
 
 
+def test_make_suite_command_writes_the_committed_file(tmp_path: Path) -> None:
+    assert main(["benchmark", "--make-suite", "cf-v1", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "cf-v1.json").read_bytes() == available_suites()["cf-v1"].read_bytes()
+
+
 def test_write_suite_refuses_to_change_a_version(tmp_path: Path) -> None:
     path = write_suite("cf-test", tmp_path)
     assert write_suite("cf-test", tmp_path) == path  # the same content again is fine
@@ -95,13 +100,14 @@ def test_run_outside_the_suite_is_refused(tmp_path: Path, capsys: pytest.Capture
 
 def test_off_suite_runs_and_marks_the_card(tmp_path: Path) -> None:
     path = _edited_suite(tmp_path, lambda s: s.update(config_digest="0123456789abcdef"))
-    rc = main(["benchmark", "--controller", "cacc", "--suite", str(path), "--off-suite", "--events", "1",
-               "--scenarios", "HAAA", "--tracks", "stress", "--out", str(tmp_path / "out"), "--no-progress"])
+    rc = main(["benchmark", "--controller", "td3", "--suite", str(path), "--off-suite", "--events", "1",
+               "--scenarios", "HAAA", "--tracks", "stress", "--reference", "none",
+               "--out", str(tmp_path / "out"), "--no-progress"])
     assert rc == 0
-    card = json.loads((tmp_path / "out" / "cf-v1" / "cacc" / "card.json").read_text())
+    card = json.loads((tmp_path / "out" / "cf-v1" / "td3" / "card.json").read_text())
     assert card["off_suite"] and "default configuration digest" in card["mismatches"][0]
     assert card["entry"]["reference"] is None and "paired" not in card["tracks"]["stress"]["stress"]
-    assert "OFF-SUITE" in (tmp_path / "out" / "cf-v1" / "cacc" / "card.md").read_text()
+    assert "OFF-SUITE" in (tmp_path / "out" / "cf-v1" / "td3" / "card.md").read_text()
 
 
 @pytest.fixture(scope="module")
@@ -188,6 +194,7 @@ def test_rerun_reuses_every_run(smoke: dict[str, Any]) -> None:
     for sites in smoke["card"]["tracks"].values():
         for sec in sites.values():
             assert sec["sweep"]["n_resumed"] == sec["sweep"]["n_tasks"] == 2 * 2 * 2
+    assert smoke["first"]["runs_reused"] == 0 and smoke["card"]["runs_reused"] == smoke["card"]["runs_total"] == 32
     first, again = smoke["first"]["tracks"], smoke["card"]["tracks"]
     for track in first:
         for site in first[track]:

@@ -319,7 +319,8 @@ def add_benchmark_parser(sub: Any) -> argparse.ArgumentParser:
     bm.add_argument("--events", type=int, default=None, metavar="N",
                     help="only the first N events of every site (a smoke subset; the card says partial)")
     bm.add_argument("--scenarios", default=None, help="only these of the suite's scenarios (comma list; partial)")
-    bm.add_argument("--reference", default="cacc", metavar="NAME", help="the paired reference controller (cacc)")
+    bm.add_argument("--reference", default="cacc", metavar="NAME",
+                    help="the paired reference controller (default cacc; none: no reference)")
     bm.add_argument("--name", default=None, help="the entry's folder and card name (default the controller's)")
     bm.add_argument("--out", default=None, metavar="DIR", help="benchmarks folder (default experiments/results/"
                                                                "benchmark)")
@@ -332,8 +333,8 @@ def add_benchmark_parser(sub: Any) -> argparse.ArgumentParser:
     bm.add_argument("--off-suite", action="store_true",
                     help="run even where the installation does not match the suite; the card is marked off-suite")
     bm.add_argument("--make-suite", default=None, metavar="ID",
-                    help="only generate suite ID from the installation into the package's suite folder (a new "
-                         "version; an existing id that would change is refused)")
+                    help="only generate suite ID from the installation into the package's suite folder, or --out "
+                         "(a new version; an existing id that would change is refused)")
     bm.add_argument("--no-progress", action="store_true", help="no progress bars")
     _add_policy(bm)
     bm.set_defaults(func=Command("benchmark"), overrides=[])

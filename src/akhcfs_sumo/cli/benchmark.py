@@ -4,7 +4,8 @@ The suite is checked against the installation first (data versions, SUMO major.m
 digest: :func:`~akhcfs_sumo.suite.definition.suite_mismatches`); a mismatch is refused in one line unless
 ``--off-suite``, which runs and marks the card. The runs go through the sweep into one folder per track and site
 under ``<out>/<suite>/<entry>/`` (resumable), then ``card.json`` and ``card.md`` are written there from those
-folders. ``--make-suite ID`` only generates a suite file (a new version) from the installation.
+folders. ``--make-suite ID`` only generates a suite file (a new version) from the installation, into the package's
+suite folder (or ``--out``).
 
 The parser of the command is :func:`akhcfs_sumo.cli.add_benchmark_parser`.
 """
@@ -55,7 +56,7 @@ def parse_list(text: str | None, option: str) -> list[str] | None:
 def run(args: argparse.Namespace) -> int:
     """``akhcfs benchmark``: check the suite, run its sweeps, write the card; 1 if runs failed."""
     if args.make_suite:
-        path = write_suite(plain_name(args.make_suite, "--make-suite"))
+        path = write_suite(plain_name(args.make_suite, "--make-suite"), Path(args.out) if args.out else None)
         print(f"benchmark: wrote suite {args.make_suite} to {path}")
         return 0
     if not args.controller:
@@ -78,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
     import_plugins(args.plugin)
     controller = args.controller.strip().lower()
     reference = args.reference.strip().lower() if args.reference else None
+    reference = None if reference in ("", "none") else reference
     for c in (controller, reference):
         if c and c not in available():
             raise ConfigError(f"unknown controller {c!r}; available: {', '.join(available())}")
@@ -107,16 +109,17 @@ def run(args: argparse.Namespace) -> int:
              "policy": repo_relative(policy) if policy else None,
              "policy_digest": input_digest(Path(policy)) if policy else None, "plugins": list(args.plugin),
              "config_digest": cfgs[controller].digest()}
+    n_failed = sum(s["summary"]["n_failed"] for s in sweeps)
+    n_reused = sum(s["summary"]["n_resumed"] for s in sweeps)
+    n_total = sum(s["summary"]["n_tasks"] for s in sweeps)
     provenance = {"code_version": code_version(), "versions": versions(), "machine": machine(), "started": started,
-                  "finished": now_iso(), "wall_s": round(time.perf_counter() - t0, 2)}
+                  "finished": now_iso(), "wall_s": round(time.perf_counter() - t0, 2), "runs_total": n_total,
+                  "runs_reused": n_reused}
     card = build_card(entry_dir, sweeps, entry=entry, suite=suite,
                       suite_file={"suite_file": suite_path.name, "suite_digest": file_digest(suite_path)},
                       partial=subset, off_suite=mismatches, provenance=provenance)
     atomic_write_json(entry_dir / "card.json", card)
     atomic_write_text(entry_dir / "card.md", card_markdown(card))
-    n_failed = sum(s["summary"]["n_failed"] for s in sweeps)
-    n_reused = sum(s["summary"]["n_resumed"] for s in sweeps)
-    n_total = sum(s["summary"]["n_tasks"] for s in sweeps)
     marks = [m for m, on in (("partial", card["partial"]), ("off-suite", card["off_suite"])) if on]
     print(f"benchmark: {name} on {suite['suite']}{' (' + ', '.join(marks) + ')' if marks else ''}: {n_total} runs "
           f"({n_reused} reused), {n_failed} failed; {card['wall_s']:.1f} s; card: {entry_dir}/card.md")

@@ -179,7 +179,8 @@ def build_card(entry_dir: Path, sweeps: list[dict[str, Any]], *, entry: dict[str
         suite_file: the suite file's name and digest.
         partial: what subset ran (empty: the whole of the chosen tracks); ``partial`` is set when non-empty.
         off_suite: why the installation does not match the suite (empty: it does).
-        provenance: code version, versions, machine, start, finish, wall time.
+        provenance: code version, versions, machine, start, finish, wall time of this invocation, the runs in
+            all and how many of them were reused from an earlier one (not in that wall time).
     """
     tracks: dict[str, dict[str, Any]] = {}
     for s in sweeps:

@@ -52,7 +52,8 @@ def card_markdown(card: dict[str, Any]) -> str:
               f"- suite file `{card['suite_file']}` (sha256 {card['suite_digest']}); code {card['code_version']}; "
               + ", ".join(f"{k} {v}" for k, v in card["versions"].items()),
               f"- machine: {card['machine'].get('cpu')}, {card['machine'].get('cores')} cores; wall time "
-              f"{card['wall_s']:.1f} s ({card['started']} to {card['finished']})",
+              f"{card['wall_s']:.1f} s ({card['started']} to {card['finished']}; {card['runs_reused']} of "
+              f"{card['runs_total']} runs reused from an earlier invocation, their time not counted)",
               "- every interval: 95 % percentile bootstrap over the events of the site (2000 resamples); "
               "a metric over the AVs takes each AV's per-run value", ""]
     for track, sites in card["tracks"].items():
