@@ -186,7 +186,8 @@ def build_card(entry_dir: Path, sweeps: list[dict[str, Any]], *, entry: dict[str
     for s in sweeps:
         tracks.setdefault(s["track"], {})[s["site"]] = sweep_card(entry_dir / s["folder"], s["site"],
                                                                  entry["controller"], entry.get("reference"), suite)
-    complete = all(site["entry"]["failed"] == 0 for t in tracks.values() for site in t.values())
+    complete = all(site[side]["failed"] == 0 for t in tracks.values() for site in t.values()
+                   for side in ("entry", "reference") if side in site)
     return {"format": CARD_FORMAT, "suite": suite["suite"], **suite_file, "entry": entry,
             "partial": bool(partial), "subset": partial, "off_suite": bool(off_suite), "mismatches": off_suite,
             "complete": complete, **provenance, "tracks": tracks}
