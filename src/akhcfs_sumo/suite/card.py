@@ -39,7 +39,7 @@ import numpy as np
 import pandas as pd
 
 from akhcfs_sumo.report.tables import stress_tables, truthy
-from akhcfs_sumo.study.stats import Estimate, EventBootstrap, collision_runs, paired_metric_row, rescue_row
+from akhcfs_sumo.stats import Estimate, EventBootstrap, collision_runs, paired_metric_row, rescue_row
 from akhcfs_sumo.suite.definition import STRESS_SITE
 from akhcfs_sumo.sweep import load_tables
 

@@ -36,7 +36,7 @@ from typing import Any
 
 from akhcfs_sumo.config import Config, build_config
 from akhcfs_sumo.data.build import load_data
-from akhcfs_sumo.data.events import Event
+from akhcfs_sumo.data.event import Event
 from akhcfs_sumo.errors import UserError
 from akhcfs_sumo.paths import CATALOGUES
 from akhcfs_sumo.scenarios import mixed_scenarios

@@ -19,7 +19,7 @@ from typing import Any
 
 from akhcfs_sumo.config import Config
 from akhcfs_sumo.data.build import load_data
-from akhcfs_sumo.data.events import Event
+from akhcfs_sumo.data.event import Event
 from akhcfs_sumo.stress import stress_events
 from akhcfs_sumo.suite.definition import STRESS_SITE, Run, SuiteError, default_config, suite_runs
 from akhcfs_sumo.sweep import run_sweep
