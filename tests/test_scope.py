@@ -234,14 +234,15 @@ def test_compare_warns_once_per_differing_scope_element(tmp_path: Path, capsys):
 
 
 def test_controller_options_are_in_the_key_and_the_old_key_form_is_kept_for_adoption(catalogue):
-    from akhcfs_sumo.config import config_hash
+    from akhcfs_sumo.config import config_hash, digest_dict
     from akhcfs_sumo.controllers.td3 import DEFAULT_POLICY
     from akhcfs_sumo.sweep import plan_sweep, task_key
 
     ev = list(catalogue.subset("test"))[:1]
     plain = plan_sweep(["td3"], ["HAAA"], ev, [0])
     t = plain.tasks[0]
-    legacy = config_hash({"config": t.cfg.to_dict(), "controller": plain.describe["td3"]})
+    # the configuration as those versions hashed it (settings added since, at their neutral value, left out)
+    legacy = config_hash({"config": digest_dict(t.cfg), "controller": plain.describe["td3"]})
     assert t.legacy_key == task_key("td3", "HAAA", ev[0], 0, legacy)  # the key of the versions before content keys
     assert t.config_hash != legacy and t.key == task_key("td3", "HAAA", ev[0], 0, t.config_hash)
     # the same policy file by option: the same description, yet the option is part of the key
