@@ -180,3 +180,6 @@ def test_stress_only_build_draws_no_figures_and_removes_stale_ones(tmp_path):
     md = rep["markdown"]
     assert "## Table 3" not in md and "![" not in md and "## Beyond the paper: stress events" in md
     assert split_sets(pd.read_csv(out / "results.csv"), pd.read_csv(out / "runs.csv"))["runs"].empty
+    # the braking starts at step 0: the report says that its first seconds hold the manoeuvre too
+    assert "## Beyond the paper: the start-up transient" in md
+    assert "1 of these 1 stress events start their manoeuvre inside the window" in md

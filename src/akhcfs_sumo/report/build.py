@@ -43,6 +43,7 @@ from akhcfs_sumo.report.tables import (
     string_stability_tables,
     transient_tables,
 )
+from akhcfs_sumo.stress import onset_step, stress_events
 from akhcfs_sumo.sweep.results import load_tables
 
 
@@ -88,6 +89,12 @@ FIGURE_FILES = ("fig3_ttc_hist.png", "fig4_ttc_box.png", "fig5_ttc_count_by_lead
 
 class ReportError(UserError):
     """The report's text contradicts its sweep's records (nothing is written)."""
+
+
+def _stress_onsets(runs: pd.DataFrame) -> dict[str, int]:
+    """The manoeuvre's onset step of every stress event of ``runs`` (the stress set's own definitions)."""
+    ids = set(runs["event_id"].astype(str)) if len(runs) else set()
+    return {e.event_id: onset_step(e) for e in stress_events() if e.event_id in ids}
 
 
 def build_report(sweep_dir: str | Path, out_dir: str | Path | None = None) -> dict[str, Any]:
@@ -143,7 +150,7 @@ def build_report(sweep_dir: str | Path, out_dir: str | Path | None = None) -> di
         stress=stress_tables(sets["res_stress"], sets["runs_stress"], ctl), figures=fig, out=out,
         headway=headway_tables(res, ctl), facts=facts, rendered_by=code_version(),
         transient=transient_tables(*((res, runs) if n_events else (sets["res_stress"], sets["runs_stress"])), ctl,
-                                   sim_settings(man)))
+                                   sim_settings(man), None if n_events else _stress_onsets(sets["runs_stress"])))
     md = render(rd)
     problems = check_claims(md, facts)
     if problems:

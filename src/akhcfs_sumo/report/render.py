@@ -398,6 +398,10 @@ def _transient(rd: ReportData) -> list[str]:
          "window's share of all transitions (what a uniform spread would give).", "",
          md_table(["controller", "kind", "collisions in the window", "jerk share", "TTC-step share",
                    "TTC steps", "transitions share"], rows, 3), ""]
+    if tr.get("events"):
+        L += [f"{tr['manoeuvre_in_window']} of these {tr['events']} stress events start their manoeuvre inside the "
+              "window (the brakings, waves and drops at step 0): there the window holds the manoeuvre as well as the "
+              "start-up transient.", ""]
     if missing:
         L += ["Follower rows without the window's columns (their records predate them; left out of the shares): "
               + "; ".join(missing) + ".", ""]

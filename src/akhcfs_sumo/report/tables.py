@@ -260,7 +260,7 @@ def sim_settings(manifest: dict[str, Any]) -> dict[str, Any]:
 
 
 def transient_tables(res: pd.DataFrame, runs: pd.DataFrame, controllers: Sequence[str],
-                     sim: dict[str, Any]) -> dict[str, Any]:
+                     sim: dict[str, Any], onsets: dict[str, int] | None = None) -> dict[str, Any]:
     """The start-up transient's share per controller (R33): what falls in the first ``START_WINDOW`` seconds.
 
     Per controller: the collisions at a step k < ``start_steps(dt)`` among all its collisions; over its AVs and
@@ -268,10 +268,14 @@ def transient_tables(res: pd.DataFrame, runs: pd.DataFrame, controllers: Sequenc
     the transitions that lie in the window (what a uniform spread would give). ``coverage`` counts the follower
     rows that carry the window's columns (records written before the columns existed lack them). ``sim`` is the
     sweep's :func:`sim_settings` (its step length; its initial condition, ``paper`` where not recorded).
+    ``onsets`` (stress events: event id -> the manoeuvre's onset step) counts the events whose manoeuvre starts
+    inside the window (``manoeuvre_in_window`` of ``events``), where the window holds more than the start.
     """
     n_w = start_steps(float(sim.get("dt", 0.1)))
     out: dict[str, Any] = {"window_s": START_WINDOW, "window_steps": n_w, "controllers": {},
-                           "initial_condition": sim.get("initial_condition", "paper")}
+                           "initial_condition": sim.get("initial_condition", "paper"),
+                           "events": len(onsets) if onsets is not None else None,
+                           "manoeuvre_in_window": sum(v < n_w for v in onsets.values()) if onsets is not None else None}
     have = {"sum_abs_jerk", "sum_abs_jerk_start", "n_ttc_steps_start"} <= set(res.columns)
     for c in controllers:
         ru = runs[runs["controller"] == c]
