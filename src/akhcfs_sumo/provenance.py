@@ -29,7 +29,7 @@ def build_info() -> dict[str, Any]:
 
 
 RESULT_PATHS = ("experiments/results", "benchmarks/RESULTS.md", "benchmarks/results.json",
-                "benchmarks/td3_pendulum.json", "benchmarks/compare_issue9.md")
+                "benchmarks/td3_pendulum.json", "benchmarks/compare_structure.md")
 """committed outputs: their changes do not make the code dirty (writing one result must not taint the next)"""
 
 
