@@ -66,9 +66,10 @@ def extension_markdown(table: pd.DataFrame, record: dict[str, Any]) -> str:
     def count(col: str) -> str:
         return ", ".join(f"{v}: {n}" for v, n in table[col].value_counts().sort_index().items())
 
-    rows = [[r.policy, r.td3_collisions, r.akhcfs_collisions, r.sf_collisions, r.akhcfs_rescued, r.akhcfs_harmed,
-             f"{r.sf_rescued} [{r.sf_rescued_lo:g}, {r.sf_rescued_hi:g}]",
-             f"{r.sf_harmed} [{r.sf_harmed_lo:g}, {r.sf_harmed_hi:g}]", r.sf_vs_td3, r.sf_vs_akhcfs]
+    rows = [[r.policy, *(int(v) for v in (r.td3_collisions, r.akhcfs_collisions, r.sf_collisions, r.akhcfs_rescued,
+                                           r.akhcfs_harmed)),
+             f"{int(r.sf_rescued)} [{r.sf_rescued_lo:g}, {r.sf_rescued_hi:g}]",
+             f"{int(r.sf_harmed)} [{r.sf_harmed_lo:g}, {r.sf_harmed_hi:g}]", r.sf_vs_td3, r.sf_vs_akhcfs]
             for r in table.itertuples()]
     return "\n".join([
         "# The project's extension across the spectrum: AK-HCFS+SF beside AK-HCFS", "",
