@@ -1,12 +1,12 @@
-"""Build hook: puts copies of the repository's resource folders and the build's git version into the wheel.
+"""Build hook: puts the shipped resources and the build's git version into the wheel and the sdist.
 
-The repository's top-level folders stay the canonical sources (``sumo_net/``, ``controllers/``, ``experiments/``,
-``data/catalogue/``). ``build_py`` copies what a run needs (:data:`RESOURCES`) to ``akhcfs_sumo/_resources/<folder>``
-in the build tree and writes ``akhcfs_sumo/_build_info.json`` (git commit and ``git describe`` of the source
-checkout), which ``akhcfs_sumo.paths`` and ``akhcfs_sumo.provenance`` read through ``importlib.resources`` once
-installed. An editable install builds no copies: the package then reads the repository folders and asks git.
-``sdist`` writes the version to ``akhcfs_build_info.json`` at the top of the source tarball, so that a wheel built
-from the sdist (``python -m build``) still records the commit.
+The resources are listed once, in ``src/akhcfs_sumo/resources.py`` (loaded here by its path, without importing the
+package). ``build_py`` copies each one's files into the package of the build tree (the checkout's top-level folders
+to ``akhcfs_sumo/_resources/<folder>``) and writes ``akhcfs_sumo/_build_info.json`` (git commit and ``git describe``
+of the source checkout), which ``akhcfs_sumo.paths`` and ``akhcfs_sumo.provenance`` read through
+``importlib.resources`` once installed; an editable install builds no copies (the package then reads the repository
+folders and asks git). ``sdist`` adds the same files at their checkout paths, and writes the version to
+``akhcfs_build_info.json`` at the top of the tarball, so that a wheel built from the sdist still records the commit.
 
 It also builds the batch driver's C++ fast step, ``akhcfs_sumo.sim._fast_step`` (``csrc/fast_step.cpp`` with
 nanobind's own library compiled in), against the headers of the installed eclipse-sumo wheel and linked to the
@@ -27,6 +27,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 from setuptools import Extension, setup
@@ -36,37 +37,22 @@ from setuptools.command.sdist import sdist
 
 HERE = Path(__file__).resolve().parent
 PACKAGE = "akhcfs_sumo"
-RESOURCES_DIR = "_resources"
-"""folder inside the package that holds the copies"""
 BUILD_INFO = "_build_info.json"
 """file inside the package that records the build's version"""
 SDIST_BUILD_INFO = "akhcfs_build_info.json"
 """file at the top of an sdist that hands the version on to the wheel built from it"""
-RESOURCES: dict[str, tuple[str, ...]] = {
-    # the network (sources and built net), routes, vehicle types, sumocfg, GUI view
-    "sumo_net": ("*.xml", "*.sumocfg", "*.netccfg"),
-    # controller configs and the shipped policy (not the training log, record or learning curve)
-    "controllers": ("*.yaml", "td3_policy.pt"),
-    # the default configuration (not the committed results or the ablation script)
-    "experiments": ("default.yaml",),
-    # the shipped event catalogue with its manifest and split
-    "data/catalogue": ("*.csv", "*.npz", "*.json"),
-    "data/us101": ("*.csv", "*.npz", "*.json"),
-    "data/openacc": ("*.csv", "*.npz", "*.json"),
-}
-"""source folder (relative to the repository root) -> file patterns copied into the wheel; MANIFEST.in lists the same"""
 
 
-def resource_files(root: Path) -> list[tuple[Path, str]]:
-    """``(source file, path under _resources)`` for every shipped resource; an error if a pattern matches nothing."""
-    out: list[tuple[Path, str]] = []
-    for folder, patterns in RESOURCES.items():
-        for pattern in patterns:
-            found = sorted(p for p in (root / folder).glob(pattern) if p.is_file())
-            if not found:
-                raise FileNotFoundError(f"{root / folder}: no file matches {pattern!r} (a resource of the wheel)")
-            out.extend((p, f"{folder}/{p.name}") for p in found)
-    return out
+def _load_resources() -> ModuleType:
+    """The package's list of resources (``akhcfs_sumo/resources.py``, standard library only), by its path."""
+    spec = importlib.util.spec_from_file_location("akhcfs_resources", HERE / "src" / PACKAGE / "resources.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+RESOURCES = _load_resources()
 
 
 def _git(root: Path, *args: str) -> str | None:
@@ -101,6 +87,12 @@ def build_info(root: Path, version: str) -> dict[str, Any]:
     return info
 
 
+def _copy(src: Path, dst: Path) -> None:
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    dst.unlink(missing_ok=True)  # may be a hard link to the source file (an sdist's tree)
+    shutil.copy2(src, dst)
+
+
 class BuildPyWithResources(build_py):
     """``build_py`` that also copies the resources and writes the build info (not in editable mode)."""
 
@@ -108,20 +100,16 @@ class BuildPyWithResources(build_py):
         """Build the Python files, then add the resource copies and the build info to the build tree."""
         super().run()
         if not self.editable_mode:
-            self._add_resources()
+            base = Path(self.build_lib) / PACKAGE
+            shutil.rmtree(base / RESOURCES.COPIES_DIR, ignore_errors=True)  # no stale copies from an earlier build
+            for src, dst in self._targets():
+                _copy(src, dst)
+            info = build_info(HERE, self.distribution.get_version())
+            (base / BUILD_INFO).write_text(json.dumps(info, indent=2, sort_keys=True) + "\n")
 
     def _targets(self) -> list[tuple[Path, Path]]:
         base = Path(self.build_lib) / PACKAGE
-        return [(src, base / RESOURCES_DIR / rel) for src, rel in resource_files(HERE)]
-
-    def _add_resources(self) -> None:
-        base = Path(self.build_lib) / PACKAGE
-        shutil.rmtree(base / RESOURCES_DIR, ignore_errors=True)  # no stale copies from an earlier build
-        for src, dst in self._targets():
-            dst.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(src, dst)
-        info = build_info(HERE, self.distribution.get_version())
-        (base / BUILD_INFO).write_text(json.dumps(info, indent=2, sort_keys=True) + "\n")
+        return [(f.path, base / f.installed) for f in RESOURCES.shipped_files(HERE)]
 
     def get_outputs(self, include_bytecode: bool = True) -> list[str]:
         """The built files, the resource copies and the build info included."""
@@ -129,15 +117,17 @@ class BuildPyWithResources(build_py):
         if not self.editable_mode:
             outs += [str(dst) for _, dst in self._targets()]
             outs.append(str(Path(self.build_lib) / PACKAGE / BUILD_INFO))
-        return outs
+        return list(dict.fromkeys(outs))
 
 
-class SdistWithBuildInfo(sdist):
-    """``sdist`` that records the checkout's git version in the tarball (see :data:`SDIST_BUILD_INFO`)."""
+class SdistWithResources(sdist):
+    """``sdist`` that adds the resources and records the checkout's git version (:data:`SDIST_BUILD_INFO`)."""
 
     def make_release_tree(self, base_dir: str, files: list[str]) -> None:
-        """Lay out the sdist tree, then write the git version beside ``setup.py``."""
+        """Lay out the sdist tree, then add the resources and write the git version beside ``setup.py``."""
         super().make_release_tree(base_dir, files)
+        for f in RESOURCES.shipped_files(HERE):
+            _copy(f.path, Path(base_dir) / f.source)
         git = git_version(HERE)
         if git is None and (HERE / SDIST_BUILD_INFO).is_file():  # an sdist rebuilt from an sdist
             git = json.loads((HERE / SDIST_BUILD_INFO).read_text())
@@ -206,5 +196,5 @@ class BuildExtOptional(build_ext):
 
 FAST_STEP_EXT, FAST_STEP_NOTE = fast_step_extension()
 
-setup(cmdclass={"build_py": BuildPyWithResources, "sdist": SdistWithBuildInfo, "build_ext": BuildExtOptional},
+setup(cmdclass={"build_py": BuildPyWithResources, "sdist": SdistWithResources, "build_ext": BuildExtOptional},
       ext_modules=[FAST_STEP_EXT] if FAST_STEP_EXT is not None else [])

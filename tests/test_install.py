@@ -6,8 +6,9 @@ Approach (offline, and nothing written outside temporary folders):
    untracked, not ignored files), so the wheel is built from what is being tested, and the build hook's ``git
    describe`` sees the same commit and dirtiness; the build's ``build/`` and ``*.egg-info`` land in that folder.
 2. ``pip wheel --no-deps --no-build-isolation --no-index`` builds the wheel with this venv's setuptools (the
-   ``setup.py`` hook copies the resource folders and writes ``_build_info.json``, and compiles the batch driver's
-   C++ fast step where this venv has nanobind: the wheel holds it exactly then, the sdist its sources only).
+   ``setup.py`` hook copies the resources listed in ``akhcfs_sumo/resources.py`` and writes ``_build_info.json``,
+   and compiles the batch driver's C++ fast step where this venv has nanobind: the wheel holds it exactly then, the
+   sdist its sources only).
 3. ``python -m venv --without-pip`` makes an empty environment; this venv's pip installs the wheel into it
    (``pip --python <new> install --no-deps``). The dependencies (torch, SUMO, numba, ...) are reused, not
    downloaded: a ``.pth`` file in the new site-packages appends this venv's site-packages to ``sys.path``. A path
@@ -146,6 +147,9 @@ def test_wheel_carries_the_resources_and_no_results(build):
         assert not bad, bad
         for rel, name in res.items():  # byte-identical copies of the repository folders
             assert z.read(name) == (build["source"] / rel).read_bytes(), rel
+        suites = _resources_in(names, f"{PKG}/suite/")
+        assert {n for n in suites if n.endswith(".json")} >= {"cf-v1.json"}, suites
+        assert z.read(suites["cf-v1.json"]) == (build["source"] / "src" / PKG / "suite" / "cf-v1.json").read_bytes()
         info = json.loads(z.read(f"{PKG}/_build_info.json"))
         assert f"{PKG}/py.typed" in names and f"{PKG}/cli/__init__.py" in names
         assert len(_fast_step_in(names)) == int(build["fast_step"]), _fast_step_in(names)
@@ -161,14 +165,17 @@ def test_sdist_hands_the_resources_and_the_version_to_its_wheel(build):
     with tarfile.open(tarball) as t:
         members = [m.name for m in t.getmembers()]
         assert not [n for n in members if any(f in n for f in FORBIDDEN)]
-        assert {"csrc/fast_step.cpp", "csrc/nanobind_core.cpp"} <= {n.split("/", 1)[-1] for n in members}
+        inside = {n.split("/", 1)[-1] for n in members}
+        assert {"csrc/fast_step.cpp", "csrc/nanobind_core.cpp", f"src/{PKG}/suite/cf-v1.json",
+                "sumo_net/platoon.sumocfg", "controllers/td3_policy.pt", "experiments/default.yaml"} <= inside
         assert not [n for n in members if n.endswith(".so")]
         t.extractall(tmp / "unpacked", filter="data")
     (root,) = (tmp / "unpacked").iterdir()
     assert (root / "akhcfs_build_info.json").is_file() and not (root / ".git").exists()
     wheel = _build_wheel(root, tmp / "dist_from_sdist", tmp)
     with zipfile.ZipFile(wheel) as a, zipfile.ZipFile(build["wheel"]) as b:
-        assert _resources_in(a.namelist(), f"{PKG}/_resources/") == _resources_in(b.namelist(), f"{PKG}/_resources/")
+        for prefix in (f"{PKG}/_resources/", f"{PKG}/suite/"):
+            assert _resources_in(a.namelist(), prefix) == _resources_in(b.namelist(), prefix), prefix
         info_a, info_b = (json.loads(z.read(f"{PKG}/_build_info.json")) for z in (a, b))
         assert len(_fast_step_in(a.namelist())) == int(build["fast_step"])
     assert info_a == info_b and info_a["git_commit"] == build["head"]
@@ -177,11 +184,13 @@ def test_sdist_hands_the_resources_and_the_version_to_its_wheel(build):
 PROBE = """
 import json, sys, sysconfig
 import akhcfs_sumo, akhcfs_sumo.paths as p, akhcfs_sumo.provenance as v
+from akhcfs_sumo.suite import available_suites
 print(json.dumps({"file": akhcfs_sumo.__file__, "purelib": sysconfig.get_paths()["purelib"], "path": sys.path,
                   "in_checkout": p.IN_CHECKOUT, "results": str(p.RESULTS_DIR), "code_version": v.code_version(),
                   "build": v.build_info(), "editable": [m for m in sys.modules if "editable" in m],
                   "dirs": [str(d) for d in (p.SUMO_NET_DIR, p.DEFAULT_CATALOGUE, p.CONTROLLERS_DIR,
-                                            p.EXPERIMENTS_DIR, p.REPO_ROOT)]}))
+                                            p.EXPERIMENTS_DIR, p.REPO_ROOT)],
+                  "suite_dir": str(p.SUITE_DIR), "suites": sorted(available_suites())}))
 """
 
 
@@ -207,6 +216,7 @@ def test_installed_wheel_runs_an_experiment_outside_the_checkout(build):
     assert got["in_checkout"] is False and got["results"] == "experiments/results"
     for d in got["dirs"]:
         assert Path(d).is_relative_to(installed / "_resources"), d
+    assert Path(got["suite_dir"]) == installed / "suite" and "cf-v1" in got["suites"]
     assert got["code_version"] == got["build"]["git_describe"] and got["build"]["git_commit"] == build["head"]
 
     shipped = sorted(p.relative_to(installed) for p in installed.rglob("*") if p.is_file())

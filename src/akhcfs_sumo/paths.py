@@ -1,13 +1,8 @@
-"""Locations of the files that ship with the project (network, configs, policy, catalogue) and of the results.
+"""Where the shipped files (:data:`akhcfs_sumo.resources.RESOURCES`) and the results are.
 
-The repository's top-level folders ``sumo_net/``, ``controllers/``, ``experiments/`` and the catalogues
-(``data/catalogue/``, ``data/us101/``, ``data/openacc/``) are the canonical sources. A built wheel carries copies
-of what a run needs inside the package (``akhcfs_sumo/_resources/``, copied by the build hook in ``setup.py``); an
-installed package finds them through :mod:`importlib.resources`.
-In a checkout (editable install: no copies are built) the package reads the repository folders.
-
-Results are written to :data:`RESULTS_DIR`: ``experiments/results/`` of the checkout, or ``experiments/results``
-under the working directory when installed (never inside site-packages); ``AKHCFS_RESULTS_DIR`` overrides both.
+In a checkout (editable install) each resource is its repository folder; a built wheel carries copies inside the
+package (written by ``setup.py``), found through :mod:`importlib.resources`. Results go to :data:`RESULTS_DIR`
+(never inside site-packages).
 """
 
 from __future__ import annotations
@@ -16,22 +11,22 @@ import os
 from importlib import resources
 from pathlib import Path
 
+from akhcfs_sumo.resources import COPIES_DIR, RESOURCES
+
 PACKAGE = "akhcfs_sumo"
-RESOURCE_DIR_NAME = "_resources"
-"""folder inside the installed package that holds the copies of the repository's resource folders"""
 
 
-def installed_resources() -> Path | None:
+def installed_copies() -> Path | None:
     """The installed copies (``akhcfs_sumo/_resources``), or None in a checkout (where they are not built).
 
     Only a package installed as files counts (SUMO reads the network from files); a zip import falls back to the
     checkout layout.
     """
-    res = resources.files(PACKAGE).joinpath(RESOURCE_DIR_NAME)
+    res = resources.files(PACKAGE).joinpath(COPIES_DIR)
     return res if isinstance(res, Path) and res.is_dir() else None
 
 
-_INSTALLED = installed_resources()
+_INSTALLED = installed_copies()
 _CHECKOUT_ROOT = Path(__file__).resolve().parents[2]
 
 IN_CHECKOUT = _INSTALLED is None
@@ -40,16 +35,25 @@ IN_CHECKOUT = _INSTALLED is None
 REPO_ROOT = _CHECKOUT_ROOT if _INSTALLED is None else _INSTALLED
 """The repository root in a checkout; when installed, the folder of the resource copies (same layout below it)."""
 
-SUMO_NET_DIR = Path(os.environ.get("AKHCFS_SUMO_NET", REPO_ROOT / "sumo_net"))
+
+def resource_dir(name: str) -> Path:
+    """Folder of the shipped resource ``name`` (a key of :data:`~akhcfs_sumo.resources.RESOURCES`)."""
+    res = RESOURCES[name]
+    if IN_CHECKOUT:
+        return _CHECKOUT_ROOT / res.source
+    return Path(str(resources.files(PACKAGE).joinpath(res.installed)))
+
+
+SUMO_NET_DIR = Path(os.environ.get("AKHCFS_SUMO_NET", resource_dir("sumo_net")))
 """Folder with the SUMO network, vehicle types, sumocfg and GUI settings (override: ``AKHCFS_SUMO_NET``)."""
 
-DEFAULT_CATALOGUE = REPO_ROOT / "data" / "catalogue"
+DEFAULT_CATALOGUE = resource_dir("catalogue_i80")
 """The shipped event catalogue built from the dev sources (see ``data/catalogue/MANIFEST.json``)."""
 
-US101_CATALOGUE = REPO_ROOT / "data" / "us101"
+US101_CATALOGUE = resource_dir("catalogue_us101")
 """The shipped US-101 catalogue (the paper's site), built from the raw slice (``data/us101/MANIFEST.json``)."""
 
-OPENACC_CATALOGUE = REPO_ROOT / "data" / "openacc"
+OPENACC_CATALOGUE = resource_dir("catalogue_openacc")
 """The shipped OpenACC catalogue (real 5-car platoons on the AstaZero track, production ACCs and people; its
 recorded followers in ``reference.npz`` / ``followers.csv``; ``docs/openacc.md``)."""
 
@@ -57,11 +61,14 @@ CATALOGUES: dict[str, Path] = {"i80": DEFAULT_CATALOGUE, "us101": US101_CATALOGU
 """Shipped catalogues by name: ``--data i80`` (the default), ``--data us101`` or ``--data openacc`` (``DATA=us101``
 in the Makefile)."""
 
-EXPERIMENTS_DIR = REPO_ROOT / "experiments"
+EXPERIMENTS_DIR = resource_dir("experiments")
 """Experiment configs (``default.yaml``); read-only when installed: results go to :data:`RESULTS_DIR`."""
 
-CONTROLLERS_DIR = REPO_ROOT / "controllers"
+CONTROLLERS_DIR = resource_dir("controllers")
 """Controller configs and the shipped trained policy."""
+
+SUITE_DIR = resource_dir("suite")
+"""The benchmark's suite files (one per version)."""
 
 _results_override = os.environ.get("AKHCFS_RESULTS_DIR")
 RESULTS_DIR = (Path(_results_override) if _results_override
