@@ -15,7 +15,7 @@ import pytest
 
 from akhcfs_sumo import paths
 from akhcfs_sumo.resources import COPIES_DIR, PACKAGE_DIR, RESOURCES, shipped_files
-from akhcfs_sumo.suite.definition import suite_dir
+from akhcfs_sumo.suite.definition import available_suites
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -58,7 +58,7 @@ def test_paths_find_each_resource_in_the_checkout():
     assert paths.CATALOGUES == {"i80": ROOT / "data/catalogue", "us101": ROOT / "data/us101",
                                 "openacc": ROOT / "data/openacc"}
     assert paths.CONTROLLERS_DIR == ROOT / "controllers" and paths.EXPERIMENTS_DIR == ROOT / "experiments"
-    assert suite_dir() == paths.SUITE_DIR
+    assert available_suites()["cf-v1"] == paths.SUITE_DIR / "cf-v1.json"  # the suites are found there
     assert paths.REPO_ROOT == ROOT and paths.installed_copies() is None
     if "AKHCFS_SUMO_NET" not in os.environ:
         assert paths.SUMO_NET_DIR == ROOT / "sumo_net"

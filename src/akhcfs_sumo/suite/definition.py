@@ -30,7 +30,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass
-from importlib import metadata, resources
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +38,7 @@ from akhcfs_sumo.config import Config, build_config
 from akhcfs_sumo.data.build import load_data
 from akhcfs_sumo.data.event import Event
 from akhcfs_sumo.errors import UserError
-from akhcfs_sumo.paths import CATALOGUES
+from akhcfs_sumo.paths import CATALOGUES, SUITE_DIR
 from akhcfs_sumo.scenarios import mixed_scenarios
 from akhcfs_sumo.stress import first_follower_avoidability, stress_events
 from akhcfs_sumo.sweep.tasks import event_digest
@@ -60,10 +60,6 @@ SPLIT = "test"
 """The split of every site's catalogue that the nominal track runs."""
 N_FOLLOWERS = 4
 """Followers per platoon (the 15 four-follower scenarios)."""
-SUITE_DIR = "suite"
-"""Folder of the suite files inside the package."""
-
-
 class SuiteError(UserError):
     """A suite cannot be loaded, or does not match what is installed."""
 
@@ -176,14 +172,9 @@ def suite_text(suite: dict[str, Any]) -> str:
     return dump(suite, 0) + "\n"
 
 
-def suite_dir() -> Path:
-    """The package folder of the suite files."""
-    return Path(str(resources.files("akhcfs_sumo").joinpath(SUITE_DIR)))
-
-
 def available_suites() -> dict[str, Path]:
     """Every shipped suite by id (the registry: one file per version, every version kept)."""
-    return {p.stem: p for p in sorted(suite_dir().glob("*.json"))}
+    return {p.stem: p for p in sorted(SUITE_DIR.glob("*.json"))}
 
 
 def file_digest(path: Path) -> str:
@@ -211,7 +202,7 @@ def write_suite(suite_id: str, folder: Path | None = None) -> Path:
 
     A shipped id whose file would change is refused: a change is a new version (a new id), the old file stays.
     """
-    target = (folder or suite_dir()) / f"{suite_id}.json"
+    target = (folder or SUITE_DIR) / f"{suite_id}.json"
     text = suite_text(build_suite(suite_id))
     if target.is_file() and target.read_text() != text:
         raise SuiteError(f"{target} exists and the installation would make it differ: a change is a new suite "
