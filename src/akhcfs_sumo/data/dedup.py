@@ -1,57 +1,9 @@
 """Near-duplicate detection of leader traces across and within sources, and one representative per group.
 
-The dev sources are different reconstructions of the same 15 minutes of I-80, so the same physical leader
-appears in several of them. Two rules find near-duplicates; a pair matching either is a near-duplicate.
-
-**Trace rule** (every pair, the only one possible for Zhu's events, which have no ids, times or positions): the
-root-mean-square difference of the two leader **speed** series at their best time alignment, among all
-alignments that overlap by at least ``min_overlap_s``, is below ``rmse_threshold``, and the speed varies over the
-overlap (standard deviation of either trace at least ``min_speed_std``; two vehicles cruising at a constant
-speed would otherwise look identical).
-
-**Pair rule** (events that carry the recorded follower gap series, ``Event.follower_gap``: every dev source at
-build time, not a loaded catalogue): at the best joint alignment of leader speed and follower gap, the speed RMSE
-is below ``pair_speed_threshold`` and the gap RMSE below ``pair_gap_threshold``. The same follower-leader pair in
-two reconstructions matches in both series; different pairs almost never match in the gap. On the dev sources
-(EMD vs Zhu, every candidate with speed RMSE < 0.7 m/s examined): the gap RMSEs fall into two clusters, 0.17-0.51 m
-(the same pair, at speed RMSE 0.22-0.56 m/s) and >= 1.04 m (different pairs). About half of the same-pair
-matches are above the trace rule's 0.3 m/s, so the trace rule alone would leak them.
-
-**Identity rule** (events whose meta carry the same ``clock`` namespace, a ``leader_id`` and a ``t_start_s``):
-the same leader id in overlapping time windows (overlap >= ``min_overlap_s``), confirmed by a speed RMSE below
-``id_rmse_threshold`` at the clock alignment +- ``id_lag_window_s`` (guards against an id collision). The EMD,
-TeRyZh and Coifman-Li sets share NGSIM's I-80 vehicle ids and clock (``frame_id * 0.1 s`` = TeRyZh's ``t``):
-the 12 pairs of events with the same follower and leader ids all align within 1 s of the common clock.
-
-Thresholds (:class:`DedupParams`), chosen on the dev sources (``docs/data_format.md`` has the numbers):
-
-* ``min_overlap_s = 15`` s: three quarters of the shortest event (20 s); a shorter common stretch is weak
-  evidence and a small leak.
-* ``rmse_threshold = 0.3`` m/s: the same leader in the same reconstruction family differs by 0.19-0.22 m/s
-  (TeRyZh vs Coifman-Li, identified by id and clock), and the Zhu vs EMD matches reported in the source notes are
-  below 0.3 m/s. Above 0.3 m/s the number of matching pairs grows steeply (about 20 pairs per 0.05 m/s at
-  0.3-0.35, over 100 at 0.4-0.5) with matches between different vehicles. Below it the few matches between
-  different vehicles are a leader and its own follower in dense traffic (the follower copies the leader's speed
-  with a lag): such a trace is a near-copy for the simulation anyway, so removing it is the safe side.
-* ``min_speed_std = 0.5`` m/s: below it a trace is nearly constant and a small RMSE proves nothing.
-* ``pair_speed_threshold = 0.6`` m/s and ``pair_gap_threshold = 0.8`` m: between the two clusters above
-  (same pair: <= 0.56 m/s and <= 0.51 m; different pairs: >= 1.04 m).
-* ``id_rmse_threshold = 1.5`` m/s and ``id_lag_window_s = 1.5`` s: the same vehicle in the EMD and the TeRyZh
-  reconstructions differs by 0.41-0.87 m/s RMS at a clock offset of at most 1 s, too much for the trace rule,
-  hence the identity rule.
-
-Speed: all pairs are first screened on 1 s block means with FFT cross-correlations over every lag; pairs whose
-coarse RMSEs are below ``coarse_factor`` times the thresholds are re-measured at the full 0.1 s resolution
-around the coarse best lag (on the dev sources a screen 3x looser finds exactly the same pairs). About 2-3 s
-for the 530 dev events.
-
-The metric that can be checked on a saved catalogue (which keeps no follower series) is the trace rule plus the
-identity rule; the build applies all three, so a built catalogue has no pair left under either.
-
-Grouping: near-duplicate pairs are joined by union-find (transitively), and each group keeps one
-representative, chosen by :data:`SOURCE_PREFERENCE` (``emd`` first: it is the paper's reconstruction method, Dong
-et al. 2021; then ``teryzh``, a careful re-extraction with ids and positions; then ``coifman``, manual but at
-most 30 s long; then ``zhu``, which has no ids), then the longer event, then the smaller event id.
+Three rules (trace, pair, identity) with the thresholds of :class:`DedupParams` find near-duplicate pairs; pairs are
+joined by union-find and each group keeps one representative by :data:`SOURCE_PREFERENCE`, then the longer event,
+then the smaller id. The rules, the thresholds and the measurements behind them: docs/data_format.md, section
+"The rules, thresholds and grouping of `akhcfs_sumo.data.dedup`".
 """
 
 from __future__ import annotations

@@ -1,17 +1,9 @@
 """Car-following event extraction from an SI NGSIM trajectory table (the paper's Section 4.1).
 
-:func:`extract_events` follows the paper: a follower and its ``Preceding`` vehicle, both in one of the chosen
-lanes (default 1-4), **neither changing lane during the event** (the event is cut where either vehicle's
-``Lane_ID`` changes, and rows where the two are in different lanes are dropped), the **same leader throughout** (a
-change of ``Preceding`` ends the event), split at **frame gaps** (a missing frame of the follower or of the
-leader), and at least ``min_duration`` seconds long (default 20 s). Where the file has no vehicle lengths (e.g. the
-Coifman & Li ``.mat`` files) the gap uses :data:`DEFAULT_VEHICLE_LENGTH_M`, flagged ``length_imputed`` in the
-event's meta.
-
-The table comes from :func:`akhcfs_sumo.data.ngsim.read_ngsim_table`; :func:`read_ngsim_events` does both steps.
-Raw NGSIM can be reconstructed first (``reconstruct=``: the paper's ``"emd-butterworth"`` of Dong et al. 2021, or
-the Butterworth-only ``"butterworth"``; :mod:`akhcfs_sumo.data.reconstruction`); the method is recorded in each
-event's ``meta["smoothed"]``.
+:func:`extract_events` cuts follower-leader pairs into events (chosen lanes, no lane change, the same leader, no
+frame gap, at least ``min_duration``); :func:`read_ngsim_events` reads an NGSIM file and extracts in one step,
+optionally reconstructing first. The rules: docs/data_format.md, section "The extractor
+(`akhcfs_sumo.data.extract`)".
 """
 
 from __future__ import annotations

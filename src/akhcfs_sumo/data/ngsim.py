@@ -1,29 +1,9 @@
 """Reader for the original NGSIM trajectory format, with its plausibility and wrong-unit checks.
 
-Accepted input (:func:`read_ngsim_table`):
-
-* the original NGSIM US-101 / I-80 trajectory files: whitespace-separated ``.txt`` without a header (the 18 NGSIM
-  columns in their standard order), or ``.csv`` with a header (column names matched case-insensitively, so the
-  data.gov spellings such as ``v_length`` are accepted; extra columns such as ``Location`` are allowed);
-  optionally gzip-compressed (``.gz``);
-* a MATLAB ``.mat`` file holding an N x 18 numeric matrix in NGSIM column order (the Coifman & Li 2017 manual
-  re-extraction of I-80). Columns that are all zero are treated as "not filled"; in particular a file without
-  vehicle lengths has ``length`` 0 (unknown) for every vehicle, and the event extraction
-  (:mod:`akhcfs_sumo.data.extract`) assumes its default vehicle length there.
-
-Units in the file are feet, ft/s and ft/s^2 with 0.1 s frames (``units="ft"``, the NGSIM standard); ``units="m"``
-reads an already metric file with the same columns. Everything returned is SI.
-
-Plausibility checks raise :class:`~akhcfs_sumo.errors.DataError` naming the file and the problem: missing
-columns, NaN / infinite / non-numeric values, non-increasing or duplicate frames of a vehicle, and wrong units
-(metres passed as feet: vehicles shorter than 2.5 m, narrower than 1 m, lanes closer than 2 m or speeds
-implausibly low after the ft->m conversion; feet passed as metres: the reverse; position change per frame
-inconsistent with the recorded speed), see :func:`check_table_units`. These are file-level unit checks (medians,
-percentiles); every extracted event is then checked at every step by :mod:`akhcfs_sumo.data.validate` (splices,
-spikes, implausible speeds and accelerations), where ``load_events`` reads the file.
-
-Car-following events are extracted from the table by :mod:`akhcfs_sumo.data.extract`; the smoothing
-(reconstruction) lives in :mod:`akhcfs_sumo.data.smoothing`.
+:func:`read_ngsim_table` reads NGSIM ``.txt`` / ``.csv`` (optionally gzipped) or an N x 18 MATLAB ``.mat`` file in
+feet (or metres) and returns an SI table; :func:`check_table_units` refuses wrong units and bad values with a
+:class:`~akhcfs_sumo.errors.DataError`. The accepted inputs and the checks: docs/data_format.md, section "The reader
+(`akhcfs_sumo.data.ngsim`)".
 """
 
 from __future__ import annotations

@@ -1,22 +1,9 @@
 """The OpenACC catalogue: real 5-car platoons on the AstaZero track, cut into events by the rule of docs/openacc.md.
 
-The dev source (``<shared>/data/openacc_astazero/``, its ``SOURCE.md``) holds the 32 leader-follower pairs of the 8
-JRC OpenACC AstaZero runs (0.1 s; in 7 runs the followers drove on production ACC, in ``040719_platoon10`` people
-drove them). :func:`build_openacc_catalogue`:
-
-1. reads every run's four pairs (:func:`read_runs`): the leader (position 1) from the ``f2`` pair, the followers'
-   speeds, accelerations and spacings from pairs ``f2``-``f5``, checking the common clock and that the speeds chain
-   along the platoon (pair k's follower is pair k+1's leader);
-2. cuts off the standstill at the start and the end of a run (leader speed below :data:`STANDSTILL_MS`) and cuts
-   the driven span into consecutive windows of :data:`WINDOW_STEPS` steps, keeping a remainder of at least
-   :data:`MIN_REMAINDER_S` (:func:`driven_span`, :func:`windows`); every event passes the project's validator;
-3. splits train / test **by run** (:func:`make_run_split`): the human-driven run in test, the others drawn with a
-   seed within the paper's test share;
-4. writes the catalogue (events.csv, leader.npz, split.csv, MANIFEST.json) and the recorded followers of every
-   event (``reference.npz``, ``followers.csv``; :func:`load_reference` reads and checks them).
-
-The build is a pure function of the input files and the parameters: ``make data`` rebuilds the shipped folder byte
-for byte (a test checks it where the dev source is present).
+:func:`build_openacc_catalogue` reads the runs (:func:`read_runs`), cuts the driven span into windows
+(:func:`driven_span`, :func:`windows`), splits by run (:func:`make_run_split`) and writes the catalogue with the
+recorded followers (:func:`load_reference` reads them); a pure function of the input files and the parameters. Its
+steps: docs/openacc.md, section "The builder (`akhcfs_sumo.data.openacc`)".
 """
 
 from __future__ import annotations

@@ -1,62 +1,10 @@
 """Trajectory reconstruction of the paper (Section 4.1): EMD + Butterworth after Dong et al. (2021).
 
-The paper reconstructs NGSIM US-101 with "the method from Dong et al. (2021)": S. Dong, Y. Zhou, T. Chen, S. Li,
-Q. Gao, B. Ran, "An integrated Empirical Mode Decomposition and Butterworth filter based vehicle trajectory
-reconstruction method", Physica A 583 (2021) 126295. Its abstract describes a two-stage framework: empirical mode
-decomposition (EMD) splits the original trajectory into intrinsic mode functions (IMFs) of different
-temporal-frequency characteristics, then an "optimal" Butterworth low-pass filter is applied to the lower-order
-(high-frequency) IMFs to remove acceleration in an unexpected high-frequency range, with physical integrity
-(position, speed and acceleration consistent), noise removal and measurement-error rejection with minimum
-distortion as the goals. Only the abstract was available here, so the details below are readings, each stated.
-
-Method ``"emd-butterworth"`` (:func:`reconstruct_trajectory`), per contiguous run of one vehicle:
-
-0. **Measurement errors** (the method's "measurement error rejection"): the forward-difference speeds are
-   compared with their running median over :data:`OUTLIER_WINDOW_S`; a speed more than :data:`OUTLIER_K` robust
-   standard deviations (1.4826 x the run's median absolute deviation) and more than :data:`OUTLIER_FLOOR_MS` from
-   it marks both of its positions as errors, which are replaced by linear interpolation between the nearest good
-   positions (at a run's end, extrapolation with the running-median speed). Only short bursts are replaced (at
-   most :data:`OUTLIER_MAX_S`); a longer deviation is a manoeuvre or a sustained tracking error and is left to the
-   filter. Reading: the abstract names the goal, not the test.
-1. **Decomposition.** The signal decomposed is the **speed** (central differences of the position), not the
-   position: EMD needs local extrema, and NGSIM positions hardly have any - on the US-101 slice not one of the
-   65,386 position steps within a vehicle goes backwards, and after removing a straight line the EMD of the
-   position found no IMF at all for 19 of the 149 vehicles and a single one for 24 more, so their noise stayed in
-   the (unfiltered) residue (measured: 2.9 % of samples with ``|jerk| > 15`` m/s^3 after that reading, 0.06 %
-   after this one).
-   ``decompose="position"`` keeps the other reading (the line removed before and added back after the EMD).
-   The run is first extended by :data:`~akhcfs_sumo.data.smoothing.PAD_S` seconds of odd (point-reflected)
-   position at each end, the same padding as the Butterworth filter's, so that neither EMD's end effects nor the
-   one-sided differences at the ends reach the data (without it the speed error of the last 0.5 s was ~4.5 m/s
-   on the synthetic test instead of ~0.5 m/s). EMD is PyEMD's (``EMD-signal``): cubic-spline envelopes, two
-   mirrored extrema at each end, its default stopping criteria; deterministic.
-2. **Filter.** The "lower-order (high-frequency)" IMFs are those whose mean frequency (zero crossings / (2 x
-   duration), over the unpadded part) is above ``imf_min_hz`` (default: the cut-off); their sum is low-passed by a
-   zero-phase Butterworth filter (order ``order`` applied forwards and backwards; :func:`_lowpass` of
-   :mod:`akhcfs_sumo.data.smoothing`). The other IMFs and the residue are kept unchanged. Reading on "optimal":
-   the cut-off and order are **fixed**, not re-optimised per trajectory, at the values of
-   :mod:`~akhcfs_sumo.data.smoothing` (0.4 Hz, order 2): on EMD-reconstructed I-80 traces with white position
-   noise of 0.1 / 0.3 m they are at or next to the lowest speed and acceleration errors of 0.3 - 0.7 Hz for both
-   methods here (this method: speed RMSE 0.084 / 0.175 m/s, acceleration 0.30 / 0.46 m/s^2; the lowest were
-   0.078 / 0.162 m/s at 0.5 / 0.3 Hz), and the jerk analysis of the US-101 slice keeps ``|jerk| <= 15`` m/s^3 in
-   99.9 % of samples. Winter's residual analysis (a usual "optimal cut-off" rule)
-   was tried and rejected: on NGSIM positions, whose high-frequency residual is tiny, it chose 1.4 - 3.2 Hz.
-3. **Kinematics** (physical integrity, :func:`~akhcfs_sumo.data.smoothing._kinematics`): the filtered speed is
-   integrated (trapezoid) to a position anchored so that its mean equals the (cleaned) measured one's, that
-   position made non-decreasing by isotonic regression (no reversing: a stop becomes a flat block, without the
-   drift that clipping the speed at 0 would add), the speed taken by central differences (``v >= 0``), the position
-   re-integrated from that speed (``x`` integrates ``v`` exactly by the trapezoidal rule) and the acceleration by
-   central differences of the speed (its trapezoidal integral gives back ``v`` up to a quarter of ``v``'s second
-   difference: p99 0.01 m/s, at most 0.07 m/s on the US-101 slice).
-
-Method ``"butterworth"`` is :func:`akhcfs_sumo.data.smoothing.smooth_trajectory` (the Butterworth low-pass on the
-position, same kinematics), without the measurement-error stage unless ``reject_outliers=True``; it is what
-``smooth=True`` of :func:`~akhcfs_sumo.data.extract.extract_events` does.
-
-A run too short for the filter (fewer than ``3 * (order + 1) + 1`` samples) is only differentiated, a single sample
-gets speed and acceleration 0. :func:`reconstruct_table` applies a method to every run of an SI table and records
-it in ``table.attrs["smoothed"]``; :func:`trajectory_stats` / :func:`reconstruction_stats` measure the result
-(integration residuals, speed, acceleration and jerk distributions) as plain JSON-able numbers.
+:func:`reconstruct_trajectory` cleans measurement errors, decomposes each contiguous run's speed by EMD, low-passes
+the high-frequency IMFs and rebuilds consistent kinematics (method ``"emd-butterworth"``; ``"butterworth"`` is
+:func:`akhcfs_sumo.data.smoothing.smooth_trajectory`); :func:`reconstruct_table` applies a method to an SI table,
+:func:`trajectory_stats` / :func:`reconstruction_stats` measure the result. The readings, their thresholds and the
+measured numbers: docs/data_format.md, section "Trajectory reconstruction (`akhcfs_sumo.data.reconstruction`)".
 """
 
 from __future__ import annotations

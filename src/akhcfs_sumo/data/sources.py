@@ -1,21 +1,9 @@
 """Readers for the development sources under ``../shared/data/ngsim`` (each in its own format and units).
 
-Every reader returns :class:`~akhcfs_sumo.data.event.Event` objects in SI units with ``follower_v0`` and
-``follower_gap0`` (bumper-to-bumper) filled where the source has them, and a ``meta`` dict with the provenance
-(file, vehicle ids, lane, start time). All of them are I-80, 4:00-4:15 pm (see ``../shared/data/ngsim/README.md``):
-
-=============  ===========================================  ==================================================
-source         reader                                       notes
-=============  ===========================================  ==================================================
-``emd``        :func:`read_emd` (``df.csv.gz``)             EMD+Butterworth (Dong et al. 2021), SI; pieces
-                                                            split at ``frame_id`` jumps
-``teryzh``     :func:`read_teryzh` (folder of per-pair CSV)  feet; byte-identical files de-duplicated
-``zhu``        :func:`read_zhu_mat` (``Velocity_control_``   spacing / speeds only; leader position integrated
-               ``testSet.mat``)                             from its speed (trapezoidal rule)
-``coifman``    :func:`read_coifman` (``.mat``, NGSIM order)  through the NGSIM extractor, default length
-``zhu_tf``     :func:`read_transfollower` (``.npy``)         GPL-3.0 and pickled: explicit opt-in only, never
-                                                            part of the shipped catalogue
-=============  ===========================================  ==================================================
+Every reader (:func:`read_emd`, :func:`read_teryzh`, :func:`read_zhu_mat`, :func:`read_coifman`,
+:func:`read_transfollower`) returns :class:`~akhcfs_sumo.data.event.Event` objects in SI units with their
+provenance in ``meta``. The sources and their readers: docs/data_format.md, section "The dev sources' readers
+(`akhcfs_sumo.data.sources`)".
 """
 
 from __future__ import annotations

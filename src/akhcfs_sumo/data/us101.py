@@ -1,25 +1,9 @@
 """The US-101 catalogue: the paper's own site, from a raw NGSIM file through the paper's data processing.
 
-The paper (Section 4.1) takes NGSIM US-101, keeps car-following data of lanes 1-4, deletes the data involving lane
-changes, drops events shorter than 20 s and reconstructs the trajectories with the EMD + Butterworth method of Dong
-et al. (2021). :func:`build_us101_catalogue` does the same on the raw US-101 slice in ``<shared>/data/ngsim/
-us101_0750am_slice/`` (the first ~2 minutes of 7:50-8:05 am, original NGSIM text format, feet):
-
-1. read the raw rows (:func:`akhcfs_sumo.data.ngsim.read_ngsim_table`, feet -> SI, unit checks);
-2. reconstruct every vehicle's trajectory (:mod:`akhcfs_sumo.data.reconstruction`, default ``emd-butterworth``);
-3. extract car-following events (:func:`akhcfs_sumo.data.extract.extract_events`): lanes 1-4, the same leader
-   throughout, both vehicles present at every frame, >= 20 s, and every follower or leader that changes lane
-   anywhere in the file dropped (docs/paper_readings.md R29);
-4. check every event's physical plausibility step by step (:mod:`akhcfs_sumo.data.validate`) and leave out an event
-   with an implausible step: after reconstruction that is a tracking glitch of the raw data (recorded in the
-   manifest's ``counts.dropped_implausible`` with the validator's message);
-5. split train / test by **leader vehicle** (:func:`akhcfs_sumo.data.split.make_group_split`): an event replays
-   its leader's recorded trajectory, so all events of one leader (pieces of the same recording) share a split;
-6. write the catalogue (``data/us101/``) with a manifest: the input with its sha256 and provenance, the build
-   parameters, the counts, and the reconstruction's statistics before and after.
-
-The build is a pure function of the input file and the parameters: ``make data`` rebuilds the shipped folder byte
-for byte (tests check it where the dev sources are present).
+:func:`build_us101_catalogue` reads the raw US-101 slice, reconstructs every trajectory, extracts and checks
+car-following events, splits train / test by leader vehicle and writes the catalogue with its manifest; a pure
+function of the input file and the parameters. Its steps: docs/us101.md, section "The builder
+(`akhcfs_sumo.data.us101`)".
 """
 
 from __future__ import annotations

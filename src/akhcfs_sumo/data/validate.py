@@ -1,30 +1,10 @@
 """Per-step physical plausibility of every event, whatever its format, and splitting events at implausible steps.
 
-Every event that ``--data PATH`` loads (:func:`akhcfs_sumo.data.build.load_events`: catalogue folder, original
-NGSIM file, per-event CSV; and the shipped catalogue through :func:`akhcfs_sumo.data.events.load_catalogue`)
-passes :func:`screen`:
-
-* event level (always refused): at least :data:`MIN_DURATION_S` long (the paper's 20 s; ``min_duration=`` lowers
-  it), a sampling step within :data:`MIN_DT_S`-:data:`MAX_DT_S`;
-* at **every** step and sample (refused, or with ``on_implausible="split"`` cut out): speed and position change per
-  step below :data:`MAX_SPEED_MS`, position change per step within :data:`MAX_SPEED_MISMATCH_MS` of the step's
-  mean speed, acceleration (the given ``a``) within :data:`MAX_ACCEL_MS2`, speed change per step within
-  :data:`MAX_DVDT_MS2`, specific traction power ``a * v`` below :data:`MAX_SPECIFIC_POWER_W_PER_KG`, jerk
-  (change of the given ``a`` per step) within :data:`MAX_JERK_MS3`.
-
-The bounds were measured (tests/data/test_validator.py checks them): every event of the shipped catalogue
-(``data/catalogue``, 475 events, I-80), of the four raw I-80 dev sources (any duration) and of the raw NGSIM
-US-101 slice (``us101_0750am_slice``, 99 events with the defaults of :func:`~akhcfs_sumo.data.build.load_events`,
-no smoothing) passes; the docstring of each bound gives the largest value found and the margin. A refusal is one
-line naming the file, the event, where (per-event CSV: the file row; NGSIM file: the leader vehicle and frame;
-catalogue: the sample index and t), the quantity, its value and its bound.
-
-With ``on_implausible="split"`` an event is cut at its implausible steps (a bad sample is cut out with both of its
-steps): the pieces become events ``<id>#p0``, ``<id>#p1``, ... (numbered over all pieces, so ids do not depend on
-the minimum duration), each with ``x`` restarting at 0; pieces shorter than the minimum duration are dropped and
-counted in the :class:`SplitReport`. An event with more than :data:`MAX_SPLIT_FRACTION` of its steps implausible is
-refused even then (when there are more than :data:`MAX_SPLIT_STEPS`): that is a unit or format problem, not a
-glitch.
+:func:`screen` checks every event that ``--data PATH`` loads (and the shipped catalogue) against the event-level
+and per-step bounds of this module's constants (:data:`MAX_SPEED_MS`, :data:`MAX_ACCEL_MS2`, ...), refusing it in
+one line or, with ``on_implausible="split"``, cutting it into pieces counted in a :class:`SplitReport`. The checks,
+how the bounds were measured and the splitting rule: docs/data_format.md, section "The screen of
+`akhcfs_sumo.data.validate`".
 """
 
 from __future__ import annotations
