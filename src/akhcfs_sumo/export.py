@@ -1,29 +1,9 @@
 """Bring your own agent: export an actor trained elsewhere into the policy file of the TD3-based controllers.
 
-The policy file (:func:`akhcfs_sumo.policy.save_policy`) holds an MLP ``5 -> hidden... -> 1`` with tanh or ReLU
-hidden units and a tanh output mapped affinely onto ``[act_low, act_high]``; its forward divides the raw Eq. (6)
-state by :data:`akhcfs_sumo.mdp.OBS_SCALE` first. Any actor of that shape can be exported:
-
-* :func:`export_sb3`: a Stable-Baselines3 model, from its saved ``.zip`` (TD3, DDPG, SAC and sb3-contrib's TQC,
-  ``MlpPolicy`` with the default flatten extractor) or in memory. The zip is read without SB3 and without
-  unpickling anything: the actor's weights from ``policy.pth`` (``torch.load(weights_only=True)``), the
-  spaces, the algorithm and the activation from the plain-JSON fields of ``data``. SB3's actor outputs
-  ``tanh`` in ``[-1, 1]`` and ``predict`` rescales it affinely onto the action Box: exactly the file's
-  ``center + half * tanh``. SAC's (and TQC's) deterministic action is ``tanh(mu(latent_pi(obs)))``.
-* :func:`export_torch`: any torch MLP (``nn.Sequential`` or a module whose children run in order) of Linear
-  layers with Tanh / ReLU modules, or, for functional activations, Linear layers with ``activation=`` given; the
-  module's output is tanh in ``[-1, 1]`` (``output="tanh"``, SB3's convention) or already the action
-  (``output="action"``, e.g. ``max_action * tanh``). The export is checked against the module in float64.
-* :func:`export_mlp`: plain weight matrices ``(in, out)`` and biases; :func:`export_td3_agent`: this package's
-  :class:`~akhcfs_sumo.agents.td3.TD3Agent`.
-
-Observations: an agent trained on ``akhcfs/CarFollowing-v0`` saw the Eq. (6) state divided by ``OBS_SCALE``
-(``obs="normalised"``, the env's default), which is what the policy file's forward computes, so the weights are
-copied unchanged. For an agent that saw the raw state (``normalise=False``, ``obs="raw"``) or any per-component
-affine normalisation ``(state - offset) / scale`` (e.g. VecNormalize's mean and ``sqrt(var + eps)``, without its
-clipping), the input map is folded into the first layer: ``W0' = diag(OBS_SCALE / scale) W0``,
-``b0' = b0 - (offset / scale) W0``. The exported policy then gives, for a raw state ``s``, the action the source
-gives for the observation it was trained on (``predict(obs, deterministic=True)`` for SB3), in m/s^2.
+:func:`export_sb3` (a Stable-Baselines3 model or its ``.zip``, read without unpickling), :func:`export_torch` (a
+torch MLP), :func:`export_mlp` (plain weights) and :func:`export_td3_agent` (this package's agent) write a policy
+file, folding the observation normalisation the agent saw into the first layer. What each accepts and how the
+input map is folded: docs/gymnasium.md, section "The exporters (`akhcfs_sumo.export`)".
 """
 
 from __future__ import annotations

@@ -1,20 +1,9 @@
 """The paper's MDP (Section 3.1): state of Eq. (6) and reward of Eqs. (8)-(15), each written once.
 
-Conventions (paper_readings R1, R2, R8):
-
-* ``x_error`` = bumper-to-bumper gap to the preceding vehicle ``x_front - x_ego - L`` [m];
-  ``v_error = v_front - v_ego`` [m/s] (positive when the gap opens);
-  ``x_error_0 = x_head - x_ego - L``, ``v_error_0 = v_head - v_ego`` (the platoon head, "leading vehicle").
-* The reward of the transition k -> k+1 is evaluated on the state reached, s_{k+1}, and on the jerk of the
-  acceleration performed over that step: ``Jerk_k = (a_perform_k - a_perform_{k-1}) / dT`` (Eq. 10), with
-  ``a_perform_{-1} = 0`` (every follower starts in steady state).
-* TTC (Eq. 12) ``= -x_error / v_error`` is +inf when the gap is not closing (``v_error >= 0``) and 0 when the
-  gap is gone (``x_error <= 0``); the safety term uses ``max(TTC, ttc_floor)`` inside the log so it stays
-  finite at contact.
-
-The scalar formulas are :func:`akhcfs_sumo.jit.formula` functions: the co-simulation and the controllers call
-them directly, the compiled lookahead calls their twins, and the array forms used by the metrics
-(:func:`ttc_array`, :func:`reward_array`) are compiled loops over the same scalar formulas.
+The scalar formulas (gaps, TTC of Eq. (12), reward terms) are :func:`akhcfs_sumo.jit.formula` functions, called by
+the co-simulation and the controllers, twinned by the compiled lookahead, and looped over by the array forms
+(:func:`ttc_array`, :func:`reward_array`). The sign, timing and TTC conventions (paper_readings R1, R2, R8):
+docs/paper_to_code.md, section "The MDP's conventions (`akhcfs_sumo.mdp`)".
 """
 
 from __future__ import annotations

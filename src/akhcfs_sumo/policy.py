@@ -1,25 +1,9 @@
 """The actor network of a TD3 policy: one forward pass for every user, and the policy file format.
 
-:func:`actor_forward` is the only forward pass of an actor in the package: the TD3 controller, the hybrids'
-compiled lookahead (through its twin, :mod:`akhcfs_sumo.jit`), the learner's acting (``agents/td3.py``) and the
-gymnasium path all call it. A network is an :class:`ActorNet` record: per layer the transpose of its
-``(in, out)`` weight matrix and its bias, the layer widths, the input scale, the hidden activation and the affine
-map of the tanh output onto the bounds.
-
-Each output is ``center + half * tanh(z)`` with ``z = b_j + sum_m h_m W_mj`` accumulated from the bias in input
-order, and each hidden unit ``act(z)`` with the same sum; ``tests/test_policy.py`` checks it against torch.
-
-Compiled, it runs with libm's tanh written out (:mod:`akhcfs_sumo.libm_tanh`: the same bits, checked on the
-machine it runs on, or ``math.tanh`` itself where the check fails), which a loop over a layer's units vectorises.
-The AK-HCFS search tree may run it with an approximate tanh instead: :data:`actor_forward_fast_tanh` is
-:func:`actor_forward`'s own code with ``math.tanh`` bound to :func:`fast_tanh` (one source, three tanh).
-
-The policy file (``controllers/td3_policy.pt``, written by ``make train``) holds only the actor's weights and
-the metadata of its training, as tensors and plain types; it is read with ``torch.load(weights_only=True)``
-and checked (format, shapes, network size against the configured one), so a corrupt, truncated or mismatched
-file is a :class:`~akhcfs_sumo.errors.CheckpointError` naming the file. torch is imported only by the two
-functions that read or write such a file (:func:`save_policy`, :class:`Policy`): every controller imports this
-module, and a run that reads no policy file (CACC) does not pay torch's import (~1 s per worker process).
+:func:`actor_forward` is the package's one actor forward pass over an :class:`ActorNet` record (with
+:data:`actor_forward_fast_tanh`, the same code on :func:`fast_tanh`); :func:`save_policy` and :class:`Policy` write
+and read the checked policy file, the only two places that import torch. The formula, the tanh variants and the
+file format: docs/gymnasium.md, section "The actor network and the policy file (`akhcfs_sumo.policy`)".
 """
 
 from __future__ import annotations

@@ -1,29 +1,9 @@
 """``make train``: the paper's TD3 training (Section 4.2) on the train split with 3 followers.
 
-The task is :class:`~akhcfs_sumo.envs.car_following.CarFollowingPlatoonEnv`: each episode takes a train event and
-one of the 7 three-follower mixed scenarios (sampled by the environment's generator, seeded with ``seed``), every AV
-of the platoon runs the same policy with its own exploration noise and every AV transition feeds the one replay
-buffer (parameter sharing, :func:`~akhcfs_sumo.agents.training.explore_step`); a collision ends the transitions the
-``terminal`` rule names (R26). The platoon is stepped by the exact platoon model (``tests/test_cosim.py`` shows it
-equals SUMO to 1e-13 m), or by SUMO with ``backend: sumo``.
-
-Held-back train events (``holdout_fraction``) are evaluated noise-free at intervals in all 7 scenarios.
-Logs: TensorBoard scalars (if tensorboard is installed), ``train_log.csv``, ``learning_curve.png`` and
-``train.json`` (full hyperparameters, seed, code and data versions). At every held-back evaluation the actor is
-also written to ``snapshots/step_<transitions>.pt`` (a policy file, ~11 kB), and the best one so far (fewest
-held-back collisions, then highest return) to ``best_policy.pt``. Checkpoints (``checkpoint.pt`` +
-``trainer_state.json``) hold everything for an exact resume: networks, optimisers, replay buffer, RNG states,
-counters, and the episode in progress; ``--resume`` continues bit for bit.
-
-The learner is ``train.agent``: ``td3`` (the package's :class:`~akhcfs_sumo.agents.td3.TD3Agent`, the default) or
-``sb3`` (Stable-Baselines3's TD3 through :class:`~akhcfs_sumo.agents.sb3_td3.SB3TD3Agent`, the optional ``sb3``
-extra), with the same ``td3`` hyperparameters; everything else (the environment and its terminal rule, evaluations,
-snapshots, checkpoints) is the trainer's own, so both learn from the same transitions. A record without an
-``agent`` key (made before the switch) is a ``td3`` training (:func:`hparams_hash`).
-
-The trainer changes no process-wide torch setting: ``akhcfs train`` (``cli/train.py``) asks for one thread and
-flushed subnormals with :func:`akhcfs_sumo.agents.td3.configure_torch` before it builds one; so should any other
-caller that wants the speed ``docs/td3.md`` reports.
+The trainer steps :class:`~akhcfs_sumo.envs.car_following.CarFollowingPlatoonEnv` with every AV sharing one policy
+and one replay buffer, evaluates held-back train events, logs, writes snapshots, ``best_policy.pt`` and exact-resume
+checkpoints; the learner is ``train.agent`` (``td3`` or ``sb3``). The task, the outputs and the torch settings:
+docs/td3.md, section "The trainer (`akhcfs_sumo.train`)".
 """
 
 from __future__ import annotations

@@ -1,60 +1,10 @@
 """Stable-Baselines3's TD3 behind the interface the trainer uses from :class:`~akhcfs_sumo.agents.td3.TD3Agent`.
 
-``train.agent: sb3`` (:class:`akhcfs_sumo.train.TrainConfig`) makes the car-following trainer learn with
-:class:`SB3TD3Agent`: the environment (its episode sampling and R26 terminal rule), the held-back evaluations, the
-snapshots and the checkpoint selection stay the trainer's own; only the learner differs. This module imports
-Stable-Baselines3 (the optional ``sb3`` extra); the trainer loads it only for ``sb3``, through
-:func:`akhcfs_sumo.train.sb3_agent_class`, which names the extra where SB3 does not import. The learning is SB3's:
-its ``TD3Policy`` (actor, twin critics, their targets and Adam optimisers), its ``ReplayBuffer`` and its
-``TD3.train(gradient_steps, batch_size)`` (TD targets, clipped double Q, target-policy smoothing, the delayed actor
-and Polyak updates, counted by its ``_n_updates``). SB3's ``learn`` / ``collect_rollouts`` loop is not used: the
-trainer steps a platoon of several AVs that share one policy and feeds every AV's transition to :meth:`observe`
-(:func:`~akhcfs_sumo.agents.training.explore_step`), exactly as it does for ``TD3Agent``.
-
-The :class:`~akhcfs_sumo.agents.td3_config.TD3Config` maps onto SB3 as follows (``TD3Agent``'s behaviour in
-brackets where the adapter, not SB3, implements it):
-
-* ``actor_hidden`` / ``critic_hidden`` -> ``net_arch=dict(pi=..., qf=...)``, 2 critics. SB3 has one
-  ``activation_fn`` for actor and critics: the policy is built with ``critic_activation`` and the actor's (and
-  actor target's) hidden activation modules are then replaced by ``actor_activation`` (the output stays tanh);
-  the Linear layers, hence the parameters the optimiser holds, are untouched.
-* ``actor_lr`` / ``critic_lr`` -> each optimiser's own rate (SB3 sets one ``learning_rate`` for every optimiser at
-  each ``train`` call; the adapter's replacement of ``_update_learning_rate`` sets the two rates instead). Adam
-  with torch's defaults (betas 0.9 / 0.999, eps 1e-8) on both sides.
-* ``buffer_size``, ``batch_size``, ``gamma``, ``tau``, ``policy_delay`` -> the same SB3 arguments;
-  ``target_noise`` / ``noise_clip`` -> ``target_policy_noise`` / ``target_noise_clip``, which SB3 adds to the target
-  actor's tanh output in its normalised [-1, 1] action space, as TD3Agent does.
-* ``start_steps``: [uniform random actions in [-1, 1] while fewer transitions were observed], ``act_noise``:
-  [N(0, act_noise) added to the actor's normalised output, then clipped to [-1, 1]] -- SB3's
-  ``NormalActionNoise(0, act_noise)`` semantics, in its normalised space, not ``act_noise`` x the half-range.
-  Drawn from the same stream as TD3Agent's (``SeedSequence(seed).spawn(3)[0]``), so with one seed both agents
-  take the same warm-up actions.
-* ``update_after`` / ``update_every``: [every ``update_every`` observed transitions, once ``update_after`` are
-  stored, ``update_every`` gradient steps] = ``TD3.train(update_every, batch_size)``, like
-  :meth:`TD3Agent.maybe_update`.
-* Transitions go into SB3's buffer with the action in its normalised space, ``done`` = terminated only (no
-  time-limit handling: a truncated transition is stored as not done and bootstrapped, as TD3Agent does).
-* ``seed`` -> SB3's ``seed`` (its ``set_random_seed``: initial weights, replay sampling and smoothing noise), device
-  ``cpu``. The caller sets the torch threads (``configure_torch``; the study and ``akhcfs train`` ask for one).
-
-Acting: the deterministic action is SB3's actor computed by the package's one actor forward pass
-(:func:`akhcfs_sumo.policy.act`, the one the td3 controller runs on the exported policy file), on SB3's weights
-read after every update burst; it equals SB3's own torch forward to float32 rounding (tested), and the held-back
-evaluations thus see exactly what the exported policy file computes. :meth:`export_actor_numpy` gives the
-project's actor format, so :func:`akhcfs_sumo.train.export_policy` writes a policy file the controllers load.
-
-Random streams: SB3 draws from process-wide generators (numpy's legacy ``np.random``, torch's default CPU
-generator; its seeding also seeds python's ``random``). The adapter keeps its own copy of those three states and
-installs it only around its SB3 calls (construction and ``train``), restoring the caller's afterwards: nothing
-else in the process moves SB3's streams, and SB3 moves no one else's. Checkpoints hold these states, so
-``save`` / ``restore`` resume exactly: policy, optimisers, replay buffer, counters, the adapter's action stream
-and SB3's three streams (tested: an interrupted and resumed training equals an uninterrupted one bit for bit).
-
-Differences from TD3Agent that remain (by construction, not by settings): SB3 initialises the networks with
-``torch.nn.Linear``'s default law drawn from torch's global generator (TD3Agent: the same law from its own
-generator, so the initial weights differ for the same seed), it samples mini-batches with ``np.random.randint``
-one gradient step at a time and its smoothing noise with ``torch.normal_`` (different draws), and its
-:meth:`losses` are the means over the last update burst (SB3's logger; TD3Agent: the last gradient step).
+:class:`SB3TD3Agent` (``train.agent: sb3``, the optional ``sb3`` extra) learns with SB3's ``TD3Policy``,
+``ReplayBuffer`` and ``TD3.train`` while the trainer keeps its own environment, evaluations, snapshots and
+checkpoints; it acts through :func:`akhcfs_sumo.policy.act`, keeps SB3's random streams to itself and resumes
+exactly. How :class:`~akhcfs_sumo.agents.td3_config.TD3Config` maps onto SB3 and what differs from ``TD3Agent``:
+docs/td3.md, section "Stable-Baselines3's TD3 behind the trainer (`akhcfs_sumo.agents.sb3_td3`)".
 """
 
 from __future__ import annotations

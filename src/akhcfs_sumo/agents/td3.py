@@ -1,27 +1,10 @@
 """TD3 (Fujimoto et al. 2018): twin critics, clipped double-Q, target policy smoothing, delayed updates.
 
-Environment-agnostic: any observation size, any finite ``Box`` action bounds. Internally every action lies
-in [-1, 1] (the actor ends in ``tanh``) and is mapped affinely to ``[act_low, act_high]``; all noises are
-therefore fractions of the action half-range. The hyperparameters carry OpenAI SpinningUp's names
-(``replay_size`` is ``buffer_size`` here) and semantics, with one deliberate difference: ``policy_delay``
-counts critic updates globally (the actor and the target networks are updated once every ``policy_delay``
-critic updates, across update bursts), where SpinningUp's code restarts its counter at every burst of
-``update_every`` updates. See ``docs/td3.md``.
-
-Speed (one CPU thread; the networks are tiny, so much of the cost is per-operation overhead): the twin
-critics are one stacked network evaluating both heads with one ``baddbmm`` per layer; every network's
-parameters, gradients, targets and Adam moments are single flat vectors (Adam is one fused-kernel call,
-Polyak averaging one ``_foreach_lerp_``); gradients are computed by a hand-written backward pass (checked
-against autograd in the tests) instead of the autograd engine, in training passes that keep their layer buffers
-(:class:`~akhcfs_sumo.agents.networks._Pass`), under ``torch.inference_mode``; acting runs the package's compiled
-actor forward on numpy views of the actor weights (no torch call per env step); the replay buffer is one
-preallocated float32 array from which a whole burst of mini-batches is gathered at once; the TD targets of all
-critic steps between two target-network updates are computed in one batched forward. No ``.item()`` on the hot
-path.
-
-Creating a :class:`TD3Agent` changes no process-wide torch setting. For speed, the caller asks for them with
-:func:`configure_torch` (``akhcfs train`` does): one intra-op thread (these networks are far too small for
-intra-op parallelism, which only adds synchronisation cost) and subnormal floats flushed to zero.
+:class:`TD3Agent` learns on any observation size and any finite ``Box`` action bounds (actions in [-1, 1]
+internally), with OpenAI SpinningUp's hyperparameter names and a global ``policy_delay`` counter, built for speed on
+one CPU thread; :func:`configure_torch` sets the process-wide torch settings that speed asks for (the agent itself
+changes none). The conventions and the speed techniques: docs/td3.md, section "The agent
+(`akhcfs_sumo.agents.td3`)".
 """
 
 from __future__ import annotations

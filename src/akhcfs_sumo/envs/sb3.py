@@ -1,18 +1,8 @@
 """Stable-Baselines3's view of the all-AV vector env (needs the ``sb3`` extra: ``pip install -e '.[sb3]'``).
 
-:class:`CarFollowingSB3VecEnv` is :class:`~akhcfs_sumo.envs.car_following.CarFollowingVecEnv` (one slot per AV of
-every platoon, all driven by the policy being trained, as the evaluation drives them) as an SB3 ``VecEnv``, so an
-off-policy algorithm stores every AV's own transition (parameter sharing), terminal by the environment's ``terminal``
-rule (the others of a collision are ``TimeLimit.truncated``, which SB3 bootstraps)::
-
-    from stable_baselines3 import TD3
-    from akhcfs_sumo.envs.sb3 import CarFollowingSB3VecEnv
-
-    model = TD3("MlpPolicy", CarFollowingSB3VecEnv(), seed=0)
-    model.learn(total_timesteps=20_000)    # counted in slot steps: 12 per platoon step by default
-
-This module is imported only by its users (``akhcfs_sumo.envs`` does not import it), so the package runs
-without Stable-Baselines3.
+:class:`CarFollowingSB3VecEnv` is :class:`~akhcfs_sumo.envs.car_following.CarFollowingVecEnv` as an SB3 ``VecEnv``
+(one slot per AV, each AV's own transition stored); it is imported only by its users, so the package runs without
+Stable-Baselines3. An example: docs/gymnasium.md, section "The SB3 vector env (`akhcfs_sumo.envs.sb3`)".
 """
 
 from __future__ import annotations
