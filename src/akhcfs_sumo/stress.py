@@ -1,50 +1,10 @@
 """Synthetic leader manoeuvres beyond NGSIM (stress events) and whether their collisions are avoidable.
 
-Stress events (``source = "stress"``, ids ``stress:<kind>_...``) start at step 0 from the paper's initial
-condition (every follower at the head's speed, 0.6 s headway) and last long enough for the platoon to settle:
-
-* ``stress:brake_-D_vV``: emergency braking to a stop at D m/s^2 (3, 5, 7, 9) from V m/s (10, 20, 30), then
-  standstill for 20 s;
-* ``stress:wave_aA_pP``: stop-and-go waves ``v(t) = A (1 - sin(2 pi t / P))`` (0 to 2A m/s) for three periods
-  (amplitude A = 6 or 10 m/s, period P = 10 or 20 s), then constant speed A for 10 s;
-* ``stress:drop_V0toV1_dD``: a sudden speed drop from V0 to V1 at D m/s^2 (20 to 10 at 3, 25 to 10 at 6, 30 to
-  15 at 9), then constant V1 for 20 s.
-
-Manoeuvres from the platoon's steady state: the head first drives ``WARMUP_S`` at constant
-speed V (the platoon settles), then
-
-* ``stress:stop_vV_dD``: a hard stop from V (15, 24, 33 m/s) at D m/s^2 (2, 2.75, 3.5), then standstill 20 s;
-* ``stress:cutout_vV_gG_uU``: a cut-out: the vehicle ahead of follower 1 leaves the lane and reveals a slower
-  one, G m (20, 50, 80) farther ahead, driving U = 5 m/s (from V = 15 or 25), for ``HOLD_S``: the head jumps G m
-  forward and drives U (:class:`~akhcfs_sumo.sim.run.HeadJump`);
-* ``stress:cutin_vV_hH``: a cut-in: a vehicle enters the lane at H s (0.3, 0.45, 0.6) time headway ahead of
-  follower 1's front bumper, driving V - 3 m/s (V = 15 or 25), for ``HOLD_S``: the head is placed there.
-
-The recorded positions follow SUMO's Euler update ``x_{k+1} = x_k + dt v_{k+1}``, so the replayed head drives
-exactly the speeds listed here.
-
-Avoidability. Vehicles only react to the vehicle ahead, so a follower's predecessor drives the same trajectory
-whatever the follower does. The best case of a follower bounded at ``a_bound`` with the lag of Eq. (22) is full
-braking: the command ``-a_bound`` at every step gives, through the (monotone) Euler lag of
-:func:`~akhcfs_sumo.vehicles.lag.lag_step`, the lowest performed acceleration, speed and position at every later
-step. If full braking from a state still makes contact with the predecessor's trajectory, *no* admissible command
-sequence avoids it (unavoidable); otherwise the collision was avoidable. Here:
-
-* the first follower (right behind the scripted head) is checked exactly over the whole event against the head's
-  replay (:func:`first_follower_avoidability`): a property of the event. Strictly: the follower is in the
-  steady state the platoon starts from (the head's speed, the paper's 0.6 s initial headway, no acceleration)
-  until the manoeuvre's onset (``meta['onset_step']``, the first row at which the head's changed state is
-  visible: step 0 for the brakings, waves and drops above), and brakes fully only from then on; for a cut-in
-  the new head is placed at its headway ahead of that reference follower;
-* a later follower is checked from its actual state at the onset row against its predecessor's actual
-  trajectory in the run's trace (:func:`follower_avoidability`); where the run ended before the event (a
-  collision ends a run) the predecessor is then assumed to stop as hard as physically possible
-  (``idm.emergency_decel``), so the verdict "avoidable" holds whatever it did next;
-* :func:`last_avoidable_step` finds, for a collision, the last step from whose actual state full braking would
-  still have avoided the contact (the paper's Case 1 argument, "on the 478th timestep no collision can be
-  avoided by any acceleration").
-
-The check treats every follower as an AV (bounded at ``a_bound`` with the lag), whatever it is in the scenario.
+The stress events (``source = "stress"``: brakings, waves, speed drops, hard stops, cut-outs, cut-ins) start from
+the paper's initial condition or the platoon's steady state; :func:`first_follower_avoidability`,
+:func:`follower_avoidability` and :func:`last_avoidable_step` decide by full braking through the lag of Eq. (22)
+whether a collision could have been avoided. The events' parameters and the check's rules: docs/stress.md, section
+"The stress events and the avoidability check (`akhcfs_sumo.stress`)".
 """
 
 from __future__ import annotations

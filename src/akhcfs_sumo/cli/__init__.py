@@ -1,43 +1,9 @@
 """The ``akhcfs`` command line. Every subcommand has ``--help``; bad input exits with status 2 and one line.
 
-The command line only parses arguments and calls the library: configuration (:func:`~akhcfs_sumo.config.
-build_config`) and events (:func:`~akhcfs_sumo.data.build.load_data`), then the experiment
-(:mod:`akhcfs_sumo.experiment`), the sweep (:mod:`akhcfs_sumo.sweep`), the report (:mod:`akhcfs_sumo.report`),
-training (:mod:`akhcfs_sumo.train`), the GUI run or the benchmarks (:mod:`akhcfs_sumo.bench`).
-
 This module holds the parser (:func:`build_parser`, argparse and the light :mod:`akhcfs_sumo.paths` only) and
-:func:`main`; each command is implemented in its own module of this package, with ordinary module-level imports:
-
-=============  ==========================================  =================================================
-command        implemented by (:data:`COMMANDS`)           what it loads
-=============  ==========================================  =================================================
-experiment     ``akhcfs_sumo.cli.experiment:run``          the experiment runner (sweep, controllers, SUMO)
-compare        ``akhcfs_sumo.cli.experiment:compare``      the result tables (pandas)
-evaluate       ``akhcfs_sumo.cli.evaluate:run``            the sweep (controllers, SUMO, pandas)
-report         ``akhcfs_sumo.cli.report:run``              the report (matplotlib)
-sites          ``akhcfs_sumo.cli.report:sites``            two evaluations side by side (pandas)
-realism        ``akhcfs_sumo.cli.realism:run``             the models in the place of real followers (OpenACC)
-gui            ``akhcfs_sumo.cli.gui:run``                 sumo-gui through libsumo
-plot           ``akhcfs_sumo.cli.plot:run``                one headless run and its picture (matplotlib)
-data           ``akhcfs_sumo.cli.data:run``                the event catalogue (``data build`` / ``info`` /
-                                                           ``events``)
-train          ``akhcfs_sumo.cli.train:run``               TD3 training (torch, gymnasium, tensorboard)
-bench          ``akhcfs_sumo.cli.bench:run``               the benchmarks
-scenarios      ``akhcfs_sumo.cli.scenarios:run``           the scenario names
-export-policy  ``akhcfs_sumo.cli.export:run``              an SB3 model / torch MLP as a policy file (torch)
-study          ``akhcfs_sumo.cli.study:run``               the TD3 spectrum study (training, sweeps, tables)
-benchmark      ``akhcfs_sumo.cli.benchmark:run``           a versioned suite's runs and the score card
-=============  ==========================================  =================================================
-
-:data:`COMMANDS` is the one place where commands are loaded lazily: the parser sets each subcommand's ``func`` to
-a :class:`Command`, which imports its module with :func:`importlib.import_module` when the command runs. Why:
-start-up time. Importing everything the commands need (torch, pandas, matplotlib, gymnasium, tensorboard, numba)
-takes seconds, which ``akhcfs --help`` and every bad-input error would pay; and the sweep's worker processes
-use the multiprocessing "spawn" context, where every child re-runs the parent's main script (the ``akhcfs``
-console script, which imports this module) before it runs a task -- so this module must stay light, and only
-the command that runs pays for its own imports. The parser therefore uses constants (e.g.
-:data:`SWEEP_BACKENDS`, checked against :data:`akhcfs_sumo.sweep.BACKENDS` by ``tests/test_cli.py``) instead of
-importing the library.
+:func:`main`; :data:`COMMANDS` names the module that implements each command, imported only when that command runs,
+so that ``akhcfs --help``, a bad-input error and every spawned sweep worker start fast. The commands, what each
+loads and why the parser uses constants: docs/architecture.md, section "The command line (`akhcfs_sumo.cli`)".
 """
 
 from __future__ import annotations

@@ -1,22 +1,9 @@
 """What a run of a scope does with a results folder: resume, reuse a part, take over, or refuse.
 
-Before anything runs, a run compares its scope (:mod:`akhcfs_sumo.sweep.scope`) with the folder's
-(:func:`check_folder`) and claims the folder (:func:`claim_folder`, under the folder's writer lock,
-:mod:`akhcfs_sumo.sweep.lock`):
-
-* the same scope (the same command rerun, or an interrupted one; a policy retrained to the same path, an edited
-  plugin) resumes: the runs whose key has a record are reused, the others run (after a retrain: exactly those of
-  the controllers whose files changed);
-* a scope *inside* the folder's (fewer controllers, scenarios, events or seeds, everything else the same) reuses
-  what the folder holds of it and runs what it lacks into the folder's records (they belong to the folder's scope
-  too). It leaves the folder's ``scope.json``, tables and manifest as they are (they keep every run of the
-  folder's scope) and writes its own tables, manifest, summary and scope, for exactly the runs it asked for, to
-  the folder's *view* ``<out>/views/<its default name>/`` (:data:`VIEWS_DIR`);
-* another scope, in a folder that holds runs, is refused with one line naming each difference and the ways out
-  (``--force`` replaces the folder's runs, ``--name`` / ``--out`` picks a new folder); a folder that holds no run
-  is taken over;
-* a folder written before ``scope.json`` existed is recognised from its ``run.json`` (experiment) or
-  ``sweep.json`` (evaluate): the fields they record are compared, and a match adopts the folder.
+:func:`check_folder` compares a run's scope (:mod:`akhcfs_sumo.sweep.scope`) with the folder's and
+:func:`claim_folder` claims the folder under its writer lock (:mod:`akhcfs_sumo.sweep.lock`); a scope inside the
+folder's writes its own tables to a view under :data:`VIEWS_DIR`. The rules: docs/sweep.md, section "What a run
+does with a folder (`akhcfs_sumo.sweep.folder`)".
 """
 
 from __future__ import annotations

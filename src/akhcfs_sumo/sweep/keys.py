@@ -1,30 +1,10 @@
 """Run keys by content: the files a controller reads, their digests, and the hashes a run's key is made of.
 
-A run's numbers depend on its controller's configuration and options, on the event's trajectory and on the files
-the controller reads: its policy file, and the source of a controller that is not part of this package (a
-``--plugin MODULE``, an entry point, a user's subclass). :func:`controller_inputs` finds those files on an
-instantiated controller; :func:`content_hash` hashes the configuration, the controller's description and options
-with every file replaced by the sha256 of its bytes, so that
-
-* a policy retrained to the same path (even with the same training record) gives its runs new keys, and a copy
-  of one policy under another name or on another machine gives the same keys (no path enters a key);
-* a changed plugin source file gives its controller's runs new keys, and leaves the other controllers' alone.
-
-The event's trajectory enters every key by its own content hash (:func:`~akhcfs_sumo.sweep.tasks.event_digest`),
-and the configuration by value. The package's own code does not enter a key (its version is recorded in every
-record and manifest; a committed result comes from a clean one).
-
-Three hashes per controller:
-
-* :func:`content_hash` (``config_hash`` in records, ``sweep.json`` and ``scope.json``; key version
-  :data:`KEY_VERSION`): what the key is made of;
-* :func:`setup_hash`: what the user chose (configuration with the policy path left out, options): the part of a
-  folder's scope that a retrain does not change (:mod:`akhcfs_sumo.sweep.scope`);
-* :func:`legacy_hash`: the hash of the keys of the versions before :data:`KEY_VERSION` (configuration with the
-  policy path, description), to recognise their records (:mod:`akhcfs_sumo.sweep.legacy`).
-
-A controller that reads other files than a policy (weights of its own, a lookup table) names them with an
-``input_files()`` method returning their paths; they are digested in the same way.
+:func:`controller_inputs` finds the files an instantiated controller reads (policy, plugin source, an
+``input_files()`` method's paths); :func:`content_hash` (what a key is made of, key version :data:`KEY_VERSION`),
+:func:`setup_hash` (what the user chose) and :func:`legacy_hash` (key version 1) are the three hashes per
+controller. What enters a key and what does not: docs/sweep.md, section "Run keys by content
+(`akhcfs_sumo.sweep.keys`)".
 """
 
 from __future__ import annotations

@@ -1,18 +1,9 @@
-"""Records of the versions before content keys: adopted where their inputs provably were the files read now.
+"""Records of key version 1 (policy named by path): adopted where their inputs provably were the files read now.
 
-Before key version 2 (:mod:`akhcfs_sumo.sweep.keys`) a run's key named its policy by path and training record,
-not by content, so such a record cannot say by itself which weights it ran. It can through git: every record
-notes the code version that wrote it (``info.code_version``), and a folder of committed results is written by a
-clean one only (:func:`~akhcfs_sumo.provenance.check_clean_for_committed`). A record under a task's
-:attr:`~akhcfs_sumo.sweep.tasks.Task.legacy_key` is adopted (rewritten under the new key, the old file removed;
-:meth:`~akhcfs_sumo.sweep.results.RecordStore.adopt`) when
-
-* the controller reads no file (CACC: nothing but the configuration, which both keys hold by value), or
-* the record's code version is a clean commit of this repository and every file the controller reads now (policy,
-  plugin source) is tracked at that commit with exactly the bytes it has now (git's blob id).
-
-Any other record of the old form (a dirty version, an untracked policy, a policy changed since, no git) is left
-alone and its run runs again under the new key.
+A record under a task's :attr:`~akhcfs_sumo.sweep.tasks.Task.legacy_key` is adopted (rewritten under the content
+key) when its controller reads no file, or when its code version is a clean commit at which every file the
+controller reads has the bytes it has now; any other such record is left alone and its run runs again. The rule:
+docs/sweep.md, section "Records of key version 1 (`akhcfs_sumo.sweep.legacy`)".
 """
 
 from __future__ import annotations

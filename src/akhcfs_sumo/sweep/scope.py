@@ -1,40 +1,9 @@
 """The scope of a results folder: which runs it holds, so that runs of different scopes never mix.
 
-A scope is what a user asked for: controllers, scenarios, data (its content hash), split, event ids, seeds, each
-controller's configuration and options, the step limit, energy. Every run's record key names everything that
-decides the run's numbers (:mod:`akhcfs_sumo.sweep.keys`: the configuration and options by value, the event and
-every file the controller reads by content), so a record is never reused for another run; what could mix is the
-*folder*: ``results.csv``, ``summary.md``, ``run.json`` / ``sweep.json`` describe one scope. Each run writes its
-scope to ``<out>/scope.json`` and the next run into the folder compares (:func:`differences`,
-:func:`covers`; what a run then does with the folder: :mod:`akhcfs_sumo.sweep.folder`).
-
-A scope compares what the user chose, not the content of the files: a policy retrained to the same path is the
-same scope (its controllers' runs run again, under new keys); another policy path, configuration, option is
-another. A ``scope.json`` of schema 1 (before content keys) holds the hashes of the old key form; it is compared
-with the plan's old-form hashes (:func:`~akhcfs_sumo.sweep.keys.legacy_hash`).
-
-The default folder names say the scope (:func:`scoped_name`): ``cacc_HAAA`` is every test event of the shipped
-catalogue with the default configuration and seed 0; any other scope adds suffixes, in this order:
-
-* ``_<data>``: ``--data PATH`` other than the shipped catalogue, the file's stem (``cacc_HAAA_mine``);
-* ``_<split>``: a split other than ``test``, for data that has one (``cacc_HAAA_train``; ``--split all``:
-  ``cacc_HAAA_allevents``);
-* ``_<N>ev``: N events, not the whole split (``--events 3``: ``cacc_HAAA_3ev``); ``_<N>ev-<hash>``: events chosen
-  by id (``--event-id``, the hash of the ids);
-* ``_stress`` / ``_stressonly``: with (only) the stress events (``akhcfs evaluate --stress``, ``--stress-only``);
-* ``_m<N>``: every run stopped after N steps (``akhcfs evaluate --max-steps``);
-* ``_noenergy``: no fuel and CO2 read (``akhcfs evaluate --no-energy``);
-* ``_cfg<hash>``: a configuration other than the defaults (``--set``, ``--config``), the hash of the changed keys
-  and their values;
-* ``_opt<hash>``: controller options (``--controller-set``);
-* ``_s<seeds>``: seeds other than 0 (``--seed 2``: ``_s2``; ``--seeds 0-4``: ``_s0-4``; ``0,3``: ``_s0.3``).
-
-``akhcfs evaluate``'s default name is ``evaluation``, with its controllers (``_cacc-td3``) and scenarios
-(``_HAAA-AHAA``, ``_all3``, ``_<n>sc-<hash>``) first where they are not the defaults.
-
-The hashes are the first 6 hex digits of the sha256 of what they stand for (the changed configuration keys and
-their values, the controller options, the event ids), so the same command always gives the same name, and the
-same ``--set`` gives the same suffix for every controller.
+A scope is what a user asked for (controllers, scenarios, data, split, events, seeds, configurations, options, step
+limit, energy); each run writes it to ``<out>/scope.json`` and the next run compares (:func:`differences`,
+:func:`covers`); :func:`scoped_name` gives the default folder name that says the scope. What a scope compares and
+the name's suffixes: docs/sweep.md, section "Scopes and the default folder names (`akhcfs_sumo.sweep.scope`)".
 """
 
 from __future__ import annotations

@@ -1,15 +1,9 @@
 """The worker side of the sweep: one task in, its record out.
 
-:func:`execute_task` is what the pools map over (it never raises: a failing run becomes a ``failed`` record);
-:func:`run_in_process` runs a task in the calling process and lets its errors through (``akhcfs experiment``).
-Both seed the global generators per task (so a run never depends on what ran before it in the same process), build
-a fresh controller, run the event on the process's one SUMO simulation (emissions on) and compute the record with
-:func:`~akhcfs_sumo.sweep.records.run_record`. :func:`init_worker` is the pool initializer.
-
-torch is not imported here: a worker loads it only when a controller reads a policy file
-(:mod:`akhcfs_sumo.policy`), so a CACC-only worker starts without it (~1 s less per worker process). Its state is
-set wherever it is loaded: the thread-count variables (``OMP_NUM_THREADS`` ...) are set before it is imported, and
-:func:`init_worker` and :func:`seed_torch` set its threads and seed once it is in ``sys.modules``.
+:func:`execute_task` is what the pools map over (a failing run becomes a ``failed`` record), :func:`run_in_process`
+runs a task in the calling process and lets its errors through, :func:`init_worker` is the pool initializer; torch
+is loaded only where a controller reads a policy file. Seeding and torch's settings: docs/sweep.md, section "The
+worker side (`akhcfs_sumo.sweep.worker`)".
 """
 
 from __future__ import annotations
