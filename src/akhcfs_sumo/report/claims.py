@@ -1,20 +1,10 @@
 """The report's text checked against its own provenance: what it says about the data, the events and the policy.
 
-:func:`check_claims` reads a report's Markdown sentence by sentence and compares what it claims with the facts of
-its sweep (:class:`~akhcfs_sumo.report.facts.ReportFacts`); it returns one line per contradiction (none: the text
-agrees). :func:`~akhcfs_sumo.report.build.build_report` refuses to write a report with any. The rules:
-
-* **sites**: a sentence that names a site (:data:`~akhcfs_sumo.report.facts.SITES`) names the site of the sweep's
-  recorded events, or the paper's site in a sentence about the paper, or the policy's training site in a sentence
-  about the training; a sentence about the training names only the training's site;
-* **catalogues**: every catalogue path it quotes (`` `data/...` ``) is the sweep's or the policy's training's;
-* **held-back runs**: every "N collisions in M held-back runs" / "N of M held-back runs" is an evaluation of the
-  policy's training record;
-* **events and scenarios** (in the summary, what ran and the differences from the paper): every count of events
-  is one the records hold (the sweep's recorded and stress events, its catalogue's counts, the training's held-back
-  events, the paper's), every count of scenarios the sweep's or the paper's;
-* **hand-written notes**: every passage labelled hand-written is one of
-  :data:`~akhcfs_sumo.report.reasons.HAND_NOTES`, with its date.
+:func:`check_claims` compares a report's Markdown, sentence by sentence, with the facts of its sweep
+(:class:`~akhcfs_sumo.report.facts.ReportFacts`) and returns one line per contradiction;
+:func:`~akhcfs_sumo.report.build.build_report` refuses to write a report with any. The rules (sites, catalogues,
+held-back runs, events and scenarios, hand-written notes): docs/sweep.md, section "The report's text checked
+(`akhcfs_sumo.report.claims`)".
 """
 
 from __future__ import annotations

@@ -1,19 +1,9 @@
 """What a report may say about where its numbers come from: the facts of a sweep's own records.
 
-:func:`gather_facts` reads them from
-
-* the sweep's manifest (``sweep.json``: controllers, scenarios, configurations, the data path and version, the
-  controllers' descriptions) and its runs (the recorded events' leaders);
-* the manifest of the catalogue the events came from (``MANIFEST.json`` of the data path the sweep records, used
-  only when its ``data_version`` is the sweep's): its name, hence its site (:data:`SITES`), and its counts;
-* the training record of the TD3 policy the sweep ran: the policy file's own metadata, used only when it is the
-  training the sweep's controller description records (steps, seed, code and data versions), and beside it
-  ``td3_train.json`` / ``td3_train_log.csv`` (what ``akhcfs train --export`` copies there), used only when they
-  belong to that same training.
-
-The reasons of the report's "Differences from the paper" are written from these facts
-(:mod:`~akhcfs_sumo.report.reasons`), and the report's text is checked against them
-(:mod:`~akhcfs_sumo.report.claims`). A record that is missing or does not match is left out, with a note saying why.
+:func:`gather_facts` reads them from the sweep's manifest and runs, the manifest of the catalogue its events came
+from (its site: :data:`SITES`) and the training record of the TD3 policy it ran, each used only where it matches
+the sweep; the report's reasons are written from them and its text checked against them. Which record is used
+when: docs/sweep.md, section "The facts a report may state (`akhcfs_sumo.report.facts`)".
 """
 
 from __future__ import annotations

@@ -1,32 +1,9 @@
 """The score card of one benchmark entry, computed from its sweep folders (``runs.csv``, ``results.csv``).
 
-Per track and site (one sweep folder each, :mod:`akhcfs_sumo.suite.runner`), for the entry's controller and for the
-reference controller that ran beside it:
-
-* ``runs`` (finished), ``failed``, ``collisions`` (runs with a collision) and ``collision_rate`` (collisions per
-  run);
-* on the stress track ``avoidable_runs`` and ``avoidable_collisions``: runs, and collisions, on events whose
-  collision is avoidable under the run's own configuration by the strict rule of :mod:`akhcfs_sumo.stress`
-  (``first_follower_avoidable`` of ``runs.csv``, counted as :func:`akhcfs_sumo.report.tables.stress_tables`
-  counts it), and ``avoidability_disagreements``: the entry's stress events whose flag differs from the suite's;
-* over the AVs (``kind`` A of ``results.csv``; each AV's per-run value): ``ttc_p5``, the 5th percentile of the AVs'
-  mean TTC over their steps with 0 <= TTC <= 2.7 s (``mean_ttc``; the sweep keeps no per-step minimum TTC, so this
-  is the low tail of the AVs' close-approach TTC, AVs without such a step left out), ``min_gap_p5`` (5th
-  percentile of the AVs' smallest gap [m]), the means ``mean_abs_jerk`` [m/s^3], ``mean_speed`` [m/s],
-  ``thw_error`` (mean |time headway - 0.6 s| [s]) and ``ss_l2`` (string stability: an AV's speed-deviation norm over
-  its predecessor's; < 1 damps), and ``fuel_g_per_km`` / ``co2_g_per_km``: the AVs' total fuel / CO2 [mg] over
-  their total distance [m] (= g/km);
-* ``paired`` (entry against reference, runs matched on event, scenario and seed; AVs also on follower): the
-  collision pairs with ``rescued`` (the reference collides, the entry does not), ``harmed`` (the other way round)
-  and ``net`` = harmed - rescued (:func:`akhcfs_sumo.study.stats.rescue_row`), and per AV metric the difference
-  entry - reference (:func:`akhcfs_sumo.study.stats.paired_metric_row`).
-
-Every interval is the study's 95 % percentile bootstrap over the sweep's events
-(:class:`~akhcfs_sumo.study.stats.EventBootstrap`, 2000 resamples, fixed seed, the events in the suite's order),
-so the cards of two entries on the same suite use the same resamples. A percentile's interval uses the same
-resamples (each AV weighted by how often its event is drawn) and the inverted-CDF percentile (the smallest value
-whose cumulative share reaches the level; numpy's ``method="inverted_cdf"``). A value is ``{"value", "lo", "hi"}``;
-NaN is written as null.
+Per track and site, for the entry's controller and the reference beside it: run and collision counts, avoidability
+on the stress track, AV metrics (TTC and gap percentiles, jerk, speed, headway error, string stability, fuel, CO2)
+and the paired rescued / harmed comparison, each with the study's 95 % event-bootstrap interval. Every field and
+how it is computed: docs/benchmark.md, section "The card's fields and intervals (`akhcfs_sumo.suite.card`)".
 """
 
 from __future__ import annotations

@@ -1,28 +1,9 @@
 """A benchmark suite as a file: what it lists, how it is generated, the registry of versions, the installed check.
 
-A suite file (``akhcfs_sumo/suite/<id>.json``, shipped as package data) lists every run of the suite by a stable id
-and what those runs need from the installation:
-
-* ``suite`` (id, e.g. ``cf-v1``), ``format`` (:data:`FORMAT`), ``seeds``, ``scenarios``;
-* ``sumo``: the SUMO release the suite was generated with (libsumo's version); its major.minor must be installed;
-* ``config_digest``: :meth:`~akhcfs_sumo.config.Config.digest` of the default run configuration
-  (``experiments/default.yaml`` over the code's defaults, :func:`~akhcfs_sumo.config.build_config` without a
-  controller): the road, vehicles, lag, time step and reward every entry runs in;
-* ``sites``: per shipped site (``i80``, ``us101``, ``openacc``; :data:`akhcfs_sumo.paths.CATALOGUES`) its
-  catalogue folder, ``data_version``, the split and its events (id and content digest,
-  :func:`~akhcfs_sumo.sweep.tasks.event_digest`);
-* ``stress``: the synthetic stress events (:func:`~akhcfs_sumo.stress.stress_events`) with their ids, digests and
-  strict avoidability (:func:`~akhcfs_sumo.stress.first_follower_avoidability` for four followers under the
-  default configuration), and ``data_version``, the digest of all of them;
-* ``tracks``: ``nominal`` (every site's test events x the scenarios x the seeds), ``stress`` (every stress event x
-  the scenarios x the seeds) and ``robust`` (no runs yet), each with its ``runs``: stable ids
-  ``<site>/<event id>/<scenario>/<seed>`` (site ``stress`` for the stress track).
-
-:func:`build_suite` generates a suite from the shipped catalogues and the code; :func:`write_suite` writes it
-(:func:`suite_text`, a fixed layout: one run per line), so a new version is generated, never hand-edited; a test
-checks the committed file equals what the generator writes. Every suite file in the package folder is runnable by
-its id (:func:`available_suites`, :func:`load_suite`): a changed catalogue, SUMO release or default configuration
-makes a new version, and the old file stays. :func:`suite_mismatches` says what the installation lacks for a suite.
+A suite file (``akhcfs_sumo/suite/<id>.json``) lists every run by a stable id and what the runs need (SUMO release,
+configuration digest, each site's events and digests, the stress events); :func:`build_suite` / :func:`write_suite`
+generate it, :func:`available_suites` / :func:`load_suite` find it by id and :func:`suite_mismatches` says what the
+installation lacks. The file's fields: docs/benchmark.md, section "The suite file (`akhcfs_sumo.suite.definition`)".
 """
 
 from __future__ import annotations
