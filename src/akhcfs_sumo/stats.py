@@ -1,18 +1,9 @@
 """Statistics of sweep tables: collisions, paired rescue / harm and AV metrics with intervals; a permutation test.
 
-Every interval is a percentile bootstrap over the *events* (the unit that was sampled from the data): the events
-are drawn with replacement :data:`N_BOOT` times with a generator seeded by :data:`BOOT_SEED`, every run of a drawn
-event (all its scenarios) comes with it, and the statistic is recomputed; the interval is the 2.5th and 97.5th
-percentile of the :data:`N_BOOT` values. One :class:`EventBootstrap` serves every policy and controller compared
-on the same events (the study, the sites' page), so their intervals are comparable. Counts are sums over the drawn
-events; means (TTC, |jerk|, speed) are the mean over the AVs of the drawn events' runs (each AV's per-run value as
-the sweep's ``results.csv`` holds it).
-
-The paired comparison takes the runs that both TD3 and the hybrid finished, matched on (event, scenario, seed):
-*rescued* = TD3 collides and the hybrid does not, *harmed* = the hybrid collides and TD3 does not, so over the
-pairs ``hybrid collisions - TD3 collisions = harmed - rescued``. An AV metric of two controllers is compared per
-AV (:func:`paired_metric_row`: the same event, scenario, seed and follower), the difference of the two means with
-its interval from the same resamples (:meth:`EventBootstrap.mean_difference`).
+Every interval is a percentile bootstrap over the events (:class:`EventBootstrap`, :data:`N_BOOT` resamples seeded
+by :data:`BOOT_SEED`), shared by every policy and controller compared on the same events; the paired comparison
+counts rescued and harmed runs (:func:`rescue_row`) and compares AV metrics per AV (:func:`paired_metric_row`).
+The definitions: docs/study.md, section "The event bootstrap and the paired comparison (`akhcfs_sumo.stats`)".
 """
 
 from __future__ import annotations

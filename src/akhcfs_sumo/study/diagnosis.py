@@ -1,19 +1,10 @@
 """Why AK-HCFS fails with some policies of the spectrum: decision traces before its contacts, against what happened.
 
-For the policies where AK-HCFS collides (the ``policy_delay: 500`` trainings, ``d500_*``) and a reference policy
-where it rescues TD3 (:func:`reference_policy`: the project's policy, outside ``d500``, with the most runs rescued),
-the runs of the study's sweeps are rerun alone with the decision trace on: for a failing policy the runs where
-AK-HCFS collided, for the reference the runs it rescued (TD3 alone collided there), at most :data:`RUNS_PER_POLICY`
-of each, evenly spaced over the sorted runs (fixed before any trace was read). Every rerun must collide at the step
-the study's sweep recorded (or not collide, where it did not): the trace is of the run that the study counted.
-
-The window is the :data:`WINDOW_S` seconds before the contact (for the reference: before TD3 alone's contact, at the
-AV that collided there). For each decision of that AV in the window: N and H (Pseudo-code 2, Eq. 17; N = 0 is
-Eq. 17's else branch, TD3 alone), the TD3 and CACC actions, and the lookahead read against what happened: the
-predecessor's position the front rollout predicted M steps ahead minus the position it had
-(:func:`~akhcfs_sumo.controllers.lookahead.front_rollout` from the recorded state, the configured head prediction),
-and the smallest bumper gap the TD3-only branch predicted over those M steps (the rollout of Pseudo-code 2).
-:func:`finding` states the conclusion by rules written before the traces were read.
+For the ``d500_*`` policies and a reference policy (:func:`reference_policy`), at most :data:`RUNS_PER_POLICY` runs
+each are rerun alone with the decision trace on; each decision in the :data:`WINDOW_S` seconds before the contact
+(N and H of Pseudo-code 2 and Eq. 17, the actions, the lookahead against what happened) is read, and
+:func:`finding` states the conclusion by fixed rules. The runs chosen and what is read: docs/study.md, section "The
+diagnosis (`akhcfs_sumo.study.diagnosis`)".
 """
 
 from __future__ import annotations

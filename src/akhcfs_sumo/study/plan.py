@@ -1,25 +1,10 @@
 """What the study trains, which policies it keeps and where everything goes (no training, no simulation here).
 
-Trainings (:func:`training_specs`): for every seed the paper's TD3 (``controllers/td3.yaml``, the configuration
-``akhcfs train`` uses), named ``s<seed>``; plus one training with the literal ``td3.policy_delay: 500``
-(docs/paper_readings.md R16), named ``d500``, on the first seed; and for every seed the peer, Stable-Baselines3's
-TD3 with the same settings (``train.agent: sb3``, :mod:`akhcfs_sumo.agents.sb3_td3`), named ``sb3_s<seed>``
-(``--no-peer`` leaves it out). ``--quick`` shortens every training (:data:`QUICK_TRAIN`).
-
-Policies (:func:`select_policies`), three per training, chosen by rules fixed before anything runs
-(docs/study.md):
-
-* ``<training>_best``: the held-back evaluation with the fewest collisions, then the highest mean return (ties:
-  the earlier one); the trainer's ``best_policy.pt``. Held back from the *train* split (``holdout_fraction``),
-  never the test split.
-* ``<training>_mid``: the snapshot (one per held-back evaluation, ``snapshots/step_<n>.pt``) nearest
-  ``total_steps / 2`` (ties: the earlier one).
-* ``<training>_last``: the last snapshot (the end of the training).
-
-Two choices with the same weights are one policy: the later name is evaluated as the first (:func:`weights_hash`).
-
-The peer's policies are selected by the same rules (``sb3_s<seed>_best``, ...); the project's agent and the peer are
-compared per seed by :data:`PEER_RULE` (:func:`at_least_as_good`), fixed before anything runs.
+:func:`training_specs` lists the trainings (the paper's TD3 per seed ``s<seed>``, the literal ``policy_delay: 500``
+as ``d500``, the Stable-Baselines3 peer ``sb3_s<seed>``); :func:`select_policies` keeps ``_best``, ``_mid`` and
+``_last`` of each by rules fixed before anything runs (:func:`weights_hash` merges equal weights);
+:data:`PEER_RULE` compares the project's agent with the peer. The trainings and the rules: docs/study.md, section
+"Trainings and policies (`akhcfs_sumo.study.plan`)".
 """
 
 from __future__ import annotations

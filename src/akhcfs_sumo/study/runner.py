@@ -1,19 +1,9 @@
 """``akhcfs study``: the four phases, each skipping what an earlier invocation finished.
 
-1. **train** -- every training of :func:`~akhcfs_sumo.study.plan.training_specs` (:mod:`.training`), the
-   Stable-Baselines3 peers ``sb3_s<seed>`` included unless ``--no-peer``;
-2. **policies** -- best / mid / last of each (:func:`~akhcfs_sumo.study.plan.select_policies`), copied to
-   ``<out>/policies/<name>.pt``;
-3. **evaluate** -- one sweep per distinct policy (the peer's: TD3 alone unless ``--peer-hybrids``), and the two
-   CACC sweeps (:mod:`.evaluation`);
-4. **analyse** -- ``spectrum.csv``, ``rescue.csv``, ``verdict.csv`` (the project's policies only), ``peer.csv``
-   (:func:`peer_table`: the project's TD3 against the peer, per seed), ``hybrid_vs_td3.png``, ``study.md``
-   (:mod:`.stats`, :mod:`.verdict`, :mod:`.render`) and ``study.json`` (settings, seeds, code and data versions,
-   policies, wall times per phase, and every earlier invocation's).
-
-A folder holds one study scope (:meth:`~akhcfs_sumo.study.plan.StudySettings.scope`: quick or not, transitions,
-events, scenarios); more seeds, and the peer, may be added to it later: what is done is reused (trainings by their
-``train.json``, sweeps by their run records).
+The phases train, select the policies, evaluate them (one sweep per distinct policy and the two CACC sweeps) and
+analyse (``spectrum.csv``, ``rescue.csv``, ``verdict.csv``, ``peer.csv`` by :func:`peer_table`, ``study.md``,
+``study.json``); a folder holds one study scope, to which more seeds and the peer may be added. The phases' inputs
+and outputs: docs/study.md, section "The runner (`akhcfs_sumo.study.runner`)".
 """
 
 from __future__ import annotations

@@ -1,17 +1,10 @@
 """The study's verdict on the paper's claims: reproduced, not reproduced or inconclusive.
 
-The paper claims that TD3 alone collides most, HCFS less and AK-HCFS least (58 -> 1 -> 0 collisions), that
-AK-HCFS's ride is not less comfortable (mean |jerk|) and not slower (mean speed). :data:`CLAIMS` lists the seven
-comparisons this makes; each is judged per policy of the spectrum by a fixed rule on the point estimate and the
-95 % event-bootstrap interval of a paired difference (:func:`collision_verdict`, :func:`metric_verdict`), and over
-the spectrum by :func:`overall_verdict`. The rules are the constants :data:`COLLISION_RULE`,
-:data:`COMFORT_RULE`, :data:`EFFICIENCY_RULE` and :data:`OVERALL_RULE`, printed verbatim on the study page above
-the table; they were fixed before the full study was run, and the functions implement exactly their text.
-
-The differences come from :mod:`akhcfs_sumo.stats` with the study's one :class:`EventBootstrap` (the same draws
-for every policy, controller and claim): collisions from :func:`~akhcfs_sumo.stats.rescue_row` (for "than TD3"
-the ``net`` of ``rescue.csv``), AV metrics from :func:`~akhcfs_sumo.stats.paired_metric_row`.
-Everything here is a pure function of DataFrames.
+:data:`CLAIMS` lists the seven comparisons of the paper's claims; :func:`collision_verdict`, :func:`metric_verdict`
+and :func:`overall_verdict` judge them by the rules :data:`COLLISION_RULE`, :data:`COMFORT_RULE`,
+:data:`EFFICIENCY_RULE` and :data:`OVERALL_RULE` on paired differences from :mod:`akhcfs_sumo.stats`; pure
+functions of DataFrames. The claims and where the differences come from: docs/study.md, section "The verdict's rules
+in the code (`akhcfs_sumo.study.verdict`)".
 """
 
 from __future__ import annotations
