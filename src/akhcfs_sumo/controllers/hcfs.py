@@ -1,16 +1,10 @@
 """HCFS, the fixed-coefficient hybrid of Section 2 (Eqs. 1-2, Pseudo-code 1), built from TD3 and CACC.
 
-At each step and for each AV: predict one step ahead from the cloned state with the TD3 action and with the
-CACC action (Pseudo-code 1, line 4; the shared lookahead of ``controllers/lookahead.py``), compare the two
-rewards and blend (Eq. 1, with beta of Eq. 2):
-
-* ``r_TD3 > r_CACC``: alpha = 0, beta = 0, ``a = a_TD3`` (TD3 alone);
-* otherwise: alpha = 1, beta = 0.5, ``a = (1 - beta) a_CACC + beta a_TD3``.
-
-The text and Eq. (1) agree on this; Pseudo-code 1 (lines 8-11) swaps the branches, which with beta = 0.5 gives
-the same blend but would use CACC alone when TD3 is better, contradicting the text (paper_readings R15).
-The choice is one formula (:func:`hcfs_command`), called by :meth:`HCFSController.act` and by the batched form
-(:class:`HCFSDecider`: HCFS over the TD3 actor and the analytic CACC for every AV of a batch in one call).
+At each step and for each AV it predicts one step ahead with the TD3 and the CACC action, compares the two rewards
+and blends (Eq. 1, beta of Eq. 2): TD3 alone when its reward is higher, else ``0.5 a_CACC + 0.5 a_TD3``. The choice
+is one formula (:func:`hcfs_command`), called by :meth:`HCFSController.act` and by the batched
+:class:`HCFSDecider`. The branches and the reading of Pseudo-code 1 (paper_readings R15): docs/paper_to_code.md,
+section "HCFS's choice (`akhcfs_sumo.controllers.hcfs`)".
 """
 
 from __future__ import annotations

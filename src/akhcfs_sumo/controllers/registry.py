@@ -1,23 +1,9 @@
 """The controller registry: names (``cacc``, ``td3``, ``hcfs``, ``akhcfs``, ``akhcfs_sf``, users' own) -> factories.
 
-A factory is called as ``factory(cfg, **options)`` and returns a :class:`~akhcfs_sumo.controllers.base.Controller`.
-Three ways in, looked up in this order:
-
-1. the built-in controllers, listed explicitly below;
-2. :func:`register` (a decorator or a call) in code that has run in this process (``--plugin MODULE`` imports
-   such a module here and in every sweep worker);
-3. **entry points** of installed distributions, group :data:`ENTRY_POINT_GROUP` (``akhcfs_sumo.controllers``):
-   the entry point's name is the controller's name and its object the factory (usually the Controller class).
-   A package of your own declares, in its ``pyproject.toml``::
-
-       [project.entry-points."akhcfs_sumo.controllers"]
-       mine = "my_package.controllers:MyController"
-
-   and after ``pip install -e .`` of that package, ``akhcfs experiment --controller mine`` runs it, in every
-   worker process too, without editing this package. An entry point is loaded only when its name is asked for;
-   an error while loading it, calling it or using what it returns is a one-line ConfigError naming the plugin,
-   its target and its distribution. Names of the built-ins and of :func:`register` take precedence over an
-   entry point of the same name; two distributions declaring one name are an error when that name is used.
+A factory is called as ``factory(cfg, **options)`` and returns a :class:`~akhcfs_sumo.controllers.base.Controller`;
+names are looked up among the built-ins, then :func:`register` calls, then entry points of group
+:data:`ENTRY_POINT_GROUP`. The lookup order, the entry-point declaration and its errors: docs/adding_a_controller.md,
+section "The registry (`akhcfs_sumo.controllers.registry`)".
 """
 
 from __future__ import annotations

@@ -1,15 +1,10 @@
 """A safety filter beyond the paper: keep every command from which full braking still avoids the predecessor.
 
-Not part of the paper's algorithm: the paper's AK-HCFS (``akhcfs``) is unchanged; the filtered
-controllers are separate, clearly named ones (``akhcfs_sf``: AK-HCFS with this filter; docs/stress.md).
-
-The filter passes a controller's command ``u`` through unchanged when, after one step with ``u`` (through the lag of
-Eq. 22) and full braking (``-a_bound``) from then on, the AV's bumper gap to its predecessor stays at least
-``sim.collision_gap + margin`` while the predecessor brakes from its current speed at ``max(pred_decel,
-its current deceleration)`` to a stop. Otherwise it returns the largest command that keeps that condition
-(bisection: the margin only grows as the command falls, since the lag is monotone), or ``-a_bound`` when none
-does. It is a one-step look at the worst case the AV can still answer: it caps acceleration toward a slower
-vehicle ahead (a cut-out) and brakes earlier, and never commands more than the controller did.
+The paper's AK-HCFS (``akhcfs``) is unchanged; the filtered controllers are separate ones (``akhcfs_sf``). The
+filter passes a command through when one step with it and full braking after still keep the gap above
+``sim.collision_gap + margin`` against a braking predecessor, else it returns the largest command that does
+(bisection), or ``-a_bound``. The condition and why bisection works: docs/stress.md, section "The filter
+(`akhcfs_sumo.controllers.safety`)".
 """
 
 from __future__ import annotations

@@ -1,24 +1,9 @@
 """Many platoons in one SUMO simulation: B independent roads, one run per road, one ``simulationStep`` for all.
 
-The batch network (``sumo_net/roads.net.xml``) holds 64 copies of the co-simulation's road; vehicles on different
-roads never interact, so each road runs its platoon exactly as the single-road simulation does (same
-insertion, same speed modes, same IDM, same read-back). :func:`run_batch` keeps up to ``slots`` runs going: it
-inserts a run's platoon on a free road, steps every road together (the AV commands of all of them decided in one
-call, by the decider of :meth:`~akhcfs_sumo.controllers.base.Controller.batch_decider`), and when a run ends (event
-over, step limit, collision) removes its vehicles and puts the next run on that road. Every run's
-:class:`~akhcfs_sumo.sim.run.RunResult` is the same, bit for bit, as :func:`~akhcfs_sumo.sim.run.run_event` gives
-alone (``tests/test_batch.py``).
-
-State is read with one libsumo call per vehicle and value: measured here, libsumo's subscriptions
-(``getAllSubscriptionResults``) and lane context subscriptions cost more per value than the direct getters,
-because they build Python dictionaries (benchmarks/RESULTS.md). Only the humans' positions and speeds are read:
-a scripted vehicle (the head, an AV: speed mode 0) moves exactly as set, so its new state is computed as SUMO
-computes it (:func:`~akhcfs_sumo.sim.batch_step.finish_step`); a step whose set speeds leave ``[0, v_max]``
-(where SUMO would not take them as they are) reads every vehicle. Fuel and CO2 are read for every vehicle.
-
-Those libsumo calls of a step (the speeds set, ``simulationStep``, the reads) go through the C++ extension of
-:mod:`akhcfs_sumo.sim.fast_step` in one call when it is built and passes its checks: the same C++ calls in the
-same order, so the same bits; otherwise, or with ``fast=False`` / ``AKHCFS_FAST_STEP=0``, through SWIG one by one.
+:func:`run_batch` keeps up to ``slots`` runs going on the 64 roads of ``sumo_net/roads.net.xml``, deciding every
+road's AV commands in one call and giving each run the same :class:`~akhcfs_sumo.sim.run.RunResult`, bit for bit,
+as :func:`~akhcfs_sumo.sim.run.run_event` alone; a step's libsumo calls go through :mod:`akhcfs_sumo.sim.fast_step`
+when it is built. What is read and how: docs/sweep.md, section "The batch driver (`akhcfs_sumo.sim.batch`)".
 """
 
 from __future__ import annotations

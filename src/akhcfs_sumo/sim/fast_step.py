@@ -1,15 +1,9 @@
 """The C++ fast step of the batch driver: finding, checking and opening ``akhcfs_sumo.sim._fast_step``.
 
-A batch step on the pure-Python path (:mod:`akhcfs_sumo.sim.batch`) crosses from Python into libsumo once per set
-speed and once per value read back (~0.2-0.3 us each through SWIG). The extension built from
-``csrc/fast_step.cpp`` at ``make setup`` makes the same libsumo C++ calls in the same order in one call per step
-(the speeds set, ``Simulation::step``, the positions and speeds read, fuel and CO2 when energy is recorded, the
-collision count), so a run gives the same bits either way (``tests/test_fast_step.py``); the Python path stays as
-the fallback and as the oracle of those tests. :func:`open_stepper` returns the extension's stepper when the module
-imports, was built against the installed libsumo, and sees the very simulation libsumo's Python module started
-(the same version, time and lane lengths: the wheel's ``libsumocpp.so`` would be a second, separate simulation);
-otherwise ``None``, with one line on stderr saying why (once per process and reason). ``AKHCFS_FAST_STEP=0`` (or
-``run_batch(..., fast=False)``) forces the Python path.
+The extension built from ``csrc/fast_step.cpp`` makes a batch step's libsumo C++ calls in one call, in the same
+order as the pure-Python path (the same bits); :func:`open_stepper` returns its stepper where it imports and sees
+libsumo's own simulation, else ``None`` with one line saying why; ``AKHCFS_FAST_STEP=0`` forces the Python path.
+The checks: docs/sweep.md, section "The C++ fast step (`akhcfs_sumo.sim.fast_step`)".
 """
 
 from __future__ import annotations

@@ -1,15 +1,8 @@
 """Autonomous-vehicle actuation: the first-order lag of Eq. (22) with the action bound of Eq. (7).
 
-Eq. (22) ``a_cmd = a + tau * da/dt`` relates the controller's command ``a_cmd`` to the acceleration ``a`` the
-vehicle performs. Discretised at step dt (paper_readings R6)::
-
-    euler:  a_{k+1} = a_k + (dt / tau) * (u_k - a_k)
-    exact:  a_{k+1} = u_k + (a_k - u_k) * exp(-dt / tau)
-
-with ``u_k = clip(a_cmd_k, -a_bound, a_bound)`` (Eq. 7); then ``v_{k+1} = max(0, v_k + dt * a_{k+1})`` and,
-like every SUMO vehicle, ``x_{k+1} = x_k + dt * v_{k+1}``. A vehicle cannot reverse: when the speed clamps at 0
-the performed acceleration (and the lag state) becomes ``(v_{k+1} - v_k) / dt``. The only definition of these
-formulas; the compiled lookahead calls their twins (:mod:`akhcfs_sumo.jit`).
+The only definition of the lag step (Euler or exact discretisation, paper_readings R6), the clip to ``a_bound`` and
+the no-reversing speed update; the compiled lookahead calls their twins (:mod:`akhcfs_sumo.jit`). The formulas:
+docs/paper_to_code.md, section "The actuation lag (`akhcfs_sumo.vehicles.lag`)".
 """
 
 from __future__ import annotations

@@ -1,15 +1,10 @@
 """Pseudo-code 4 and Eq. (21): Monte Carlo tree search over the measurement noise R of AK-HCFS.
 
-A node at depth d holds the ego's state after d predicted steps; its children apply each R of ``r_actions``
-(times P_N with ``akhcfs.r_scale: p_n``) for step d+1: ``H = P_N / (P_N + R)`` (Eq. 17),
-``a = a_TD3 + H (a_CACC - a_TD3)`` (Eq. 16) at the node's state, then the lag and the reward (Eq. 15, or the
-jerk term; R23). A node is terminal at a predicted contact or at the search depth. Selection: UCB1 (Eq. 21)
-with probability 1 - p_random (C decays by c_decay per greedy selection), else a uniformly random child;
-expansion generates all children; the reward of the selected node is back-propagated, each node adding
-``gamma^(l_node - 1) r`` (root l = 1).
-
-:func:`mcts_search` is this search as written (the reference); :func:`mcts_search_lazy` returns the same
-result with less work (``akhcfs.mcts_kernel``; docs/paper_readings.md, "MCTS kernels").
+Each child of a node applies one R of ``r_actions`` (``H`` of Eq. 17, ``a`` of Eq. 16, then the lag and the
+reward); selection is UCB1 (Eq. 21) or a random child, and the reward is back-propagated with discount.
+:func:`mcts_search` is the search as written (the reference); :func:`mcts_search_lazy` returns the same result with
+less work. The tree, the selection and the back-propagation: docs/paper_readings.md, section "The search
+(`akhcfs_sumo.controllers.akhcfs.mcts`)".
 """
 
 from __future__ import annotations
