@@ -1,15 +1,9 @@
 """``akhcfs experiment``: every event of a split in one or more scenarios with one controller.
 
 The experiment is the sweep (:mod:`akhcfs_sumo.sweep`) with one controller and one seed, run in the calling
-process: the same plan (everything is validated before anything is written: scenario, controller, config, data,
-road fit), the same records (``<out>/runs/<key>.json``, written atomically as each run finishes, so an interrupted
-experiment resumes where it stopped) and the same column lists. Unlike the sweep, the first failing run stops the
-experiment with its error. At the end it writes its own view of the records: the results table ``results.csv``
-(one row per follower, with the run's wall time), ``run.json`` (config, seed, code and data versions) and
-``summary.md``. The folder's scope (``scope.json``, :mod:`akhcfs_sumo.sweep.scope`) is checked before anything runs:
-a rerun of the same scope resumes, a scope inside the folder's reuses its runs and writes its own tables to the
-folder's view (:mod:`akhcfs_sumo.sweep.folder`), another scope is refused unless ``force``; and a second process
-writing the same folder is refused (:mod:`akhcfs_sumo.sweep.lock`).
+process with the same plan, records and scope checks; the first failing run stops it, and it writes its own
+``results.csv``, ``run.json`` and ``summary.md``. What it shares with the sweep and what differs: docs/sweep.md,
+section "The experiment (`akhcfs_sumo.experiment`)".
 """
 
 from __future__ import annotations

@@ -1,26 +1,10 @@
 """Every formula written once: plain Python functions that numba compiles into twins for the hot kernels.
 
-A formula (SUMO's IDM step, the lag of Eq. 22, CACC, the reward, the actor, ...) is an ordinary Python function
-over floats, numpy arrays and typed parameter records (``NamedTuple``), marked with :func:`formula`. Python
-callers (the co-simulation loop, the model backend, the controllers' single-AV paths, the tests) call it
-directly: no dispatch cost, exact Python floats. The compiled lookahead, Kalman and MCTS kernels call its
-compiled twin, obtained with :func:`compiled`; inside a twin every other formula it calls is replaced by that
-formula's twin, so a kernel never calls back into Python while its source exists once.
-
-Each twin is compiled once, as a function of its own (numba's default ``inline="never"``), and its callers link
-its machine-level code, where LLVM inlines it as it sees fit; only the few small elementwise formulas marked
-``@formula(inline=True)`` are inlined at numba's IR level, so that the loops calling them vectorise. Inlining
-every twin at numba's IR level instead deep-copies and re-types every callee's IR into every caller,
-transitively: the AK-HCFS kernels then took minutes and several GB to compile in a fresh environment, against
-seconds and under 1 GB this way, with the same bits (docs/architecture.md, "Compiled kernels").
-
-The twin runs the same source with the same IEEE operations (no ``fastmath``), so both give the same numbers;
-``tests/test_jit.py`` checks a formula and its twin agree to the last bit.
-
-numba's on-disk cache checks only the timestamp of the file that defines a compiled function, while a twin's
-cached code holds the formulas it links from other files. So each twin's cache name carries a digest of the
-source files of every formula it reaches: editing any of them recompiles the twins that use it instead of
-loading stale code.
+A formula is an ordinary Python function marked with :func:`formula`, called directly from Python; the compiled
+kernels call its twin (:func:`compiled`), which runs the same source with the same IEEE operations, so both give
+the same bits (``tests/test_jit.py``); each twin's cache name carries a digest of every formula it reaches. How the
+twins are compiled, inlined and cached: docs/architecture.md, section "Formulas and their compiled twins
+(`akhcfs_sumo.jit`)".
 """
 
 from __future__ import annotations

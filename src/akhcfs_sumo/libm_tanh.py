@@ -1,18 +1,9 @@
 """libm's tanh written out: the same doubles as this machine's ``math.tanh``, at half its cost in a compiled loop.
 
-The actor's tanh (:func:`akhcfs_sumo.policy.actor_forward`, 49 per forward pass of the shipped actor) is most of
-the time of an AK-HCFS decision, and libm's tanh is an opaque call: a loop over a layer's units cannot overlap or
-vectorise it. :func:`libm_tanh` is the algorithm of glibc 2.36's ``tanh`` on an x86-64 CPU with FMA (fdlibm's
-``s_tanh.c`` over ``s_expm1.c``, the latter built with FMA contraction, ``__expm1_fma``) as a branch-free formula:
-every path of the original is computed and the one the original takes is selected, each operation the same IEEE
-operation (the fused multiply-adds where the library's code has them: :func:`fma`). It vectorises (about 8 ns per
-tanh in a loop here, libm's 18 ns) and gives the same bits.
-
-Whether it gives the same bits as the ``math.tanh`` of the machine it runs on is checked, not assumed
-(:func:`matches_libm`: on a fixed sample covering every branch; ``tests/test_libm_tanh.py`` on 16 million points
-and the neighbourhood of every branch boundary). A machine whose libm computes tanh otherwise (another C library,
-a CPU without FMA) fails the check, and the actor keeps calling ``math.tanh`` there: the results never depend on
-which is used.
+:func:`libm_tanh` is glibc 2.36's ``tanh`` algorithm (x86-64 with FMA, :func:`fma`) as a branch-free formula that
+vectorises; :func:`matches_libm` checks on the machine it runs on that it gives ``math.tanh``'s bits, and where it
+does not the actor keeps calling ``math.tanh``. The algorithm, its cost and the check: docs/architecture.md,
+section "libm's tanh written out (`akhcfs_sumo.libm_tanh`)".
 """
 
 from __future__ import annotations

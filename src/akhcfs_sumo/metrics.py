@@ -1,19 +1,8 @@
 """Per-run, per-follower metrics (the paper's Section 4.3 quantities) computed from a run's trace.
 
-For follower i (1 = right behind the head) over the steps it drove:
-
-* ``collision`` / ``collision_step``: whether this follower hit its predecessor, and at which step;
-* ``min_gap`` [m]: the smallest bumper gap to its predecessor;
-* ``mean_ttc`` [s]: mean of TTC (Eq. 12) over the steps with 0 <= TTC <= 2.7 s (the paper's Table 4
-  quantity; NaN when no step is in that range), ``n_ttc_steps`` the number of such steps;
-* ``mean_abs_jerk`` [m/s^3]: mean |Jerk_k| (Eq. 10) over the transitions, a_perform_{-1} = 0;
-* ``mean_speed`` [m/s];
-* ``mean_abs_thw_error`` [s]: mean |gap / v - 0.6| over steps with v > 1 m/s (time-headway tracking);
-* ``episode_reward``: sum over the transitions of Eq. (15), evaluated for every follower (humans too, so
-  positions compare across scenarios);
-* ``sum_abs_jerk`` / ``sum_abs_jerk_start`` [m/s^3 x transitions]: sum of |Jerk_k| over every transition and over
-  those of the first :data:`START_WINDOW` seconds, ``n_ttc_steps_start`` the TTC-window steps among them (the
-  start-up transient's share; R33).
+For each follower: collision and its step, smallest gap, mean TTC (Eq. 12) within 0-2.7 s, mean |jerk| (Eq. 10),
+mean speed, time-headway error, episode reward (Eq. 15) and the start-up transient's jerk and TTC shares (R33). The
+definition of each: docs/paper_to_code.md, section "The per-follower metrics (`akhcfs_sumo.metrics`)".
 """
 
 from __future__ import annotations

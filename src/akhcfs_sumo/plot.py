@@ -1,20 +1,9 @@
 """A picture of one run (``akhcfs plot``): speed, gap, acceleration and jerk of every vehicle over time.
 
-:func:`plot_run` draws a :class:`~akhcfs_sumo.sim.run.RunResult` to a PNG, one panel per quantity sharing the
-time axis: speed [m/s], bumper gap to the predecessor [m], acceleration [m/s^2] and jerk [m/s^3] (Eq. 10) of
-every vehicle, named by its SUMO id (``head``, ``f1_H``, ``f2_A``, ...; the head, which replays the recorded
-leader, in black). For the hybrids a fifth panel shows the blend weight H of every AV over time, where
-``a = a_TD3 + H (a_CACC - a_TD3)``: AK-HCFS's Kalman gain (Eq. 17; its decisions are recorded with the controller
-option ``trace_decisions``), HCFS's 0 (TD3 alone) or 1 - beta = 0.5 (the blend of Eqs. 1-2).
-
-The same picture comes from a saved trajectory: :func:`trajectory_frame` turns a run into a tidy per-step table
-(:data:`TRAJECTORY_COLUMNS`, one row per step and vehicle), :func:`write_trajectory` / :func:`read_trajectory`
-store it as CSV (or parquet with pyarrow) and :func:`plot_frame` / :func:`plot_csv` draw it. The figures use
-matplotlib's ``Figure`` API with the Agg canvas (no pyplot state, no display needed).
-
-:func:`plot_tasks` draws the runs of an experiment (``akhcfs experiment --plots``) into its ``plots/`` folder,
-one ``<scenario>_<event>.png`` per run (:func:`plot_name`): the records keep metrics only, so each run is run
-again alone, with the recorded run's controller, options, configuration and seeds (runs are deterministic).
+:func:`plot_run` draws a :class:`~akhcfs_sumo.sim.run.RunResult` to a PNG (a fifth panel for the hybrids' blend
+weight H); :func:`trajectory_frame`, :func:`write_trajectory` / :func:`read_trajectory` and :func:`plot_frame` /
+:func:`plot_csv` do the same from a saved trajectory; :func:`plot_tasks` draws every run of an experiment. The
+panels and files: docs/gui.md, section "The plotting module (`akhcfs_sumo.plot`)".
 """
 
 from __future__ import annotations

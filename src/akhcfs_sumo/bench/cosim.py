@@ -1,16 +1,9 @@
 """Co-simulation benchmarks: Python-controlled runs against SUMO's own floor, per controller, AK-HCFS latency.
 
-* :func:`bench_cosim_vs_floor`: sim-steps per second of CACC-controlled ``HAAA`` runs (Python decides every AV's
-  command every step, reads the whole platoon back, records the trace) against the same platoon with every
-  follower left to SUMO's own models (humans IDM, AVs SUMO's CACC; only the head's replay ``setSpeed`` per step),
-  on the same test events, interleaved, several repetitions; the ratio is the fraction of SUMO-only throughput the
-  Python-controlled run keeps (target >= 0.5). Both include SUMO (re)loading and platoon insertion.
-* :func:`bench_batch_vs_floor`: the same for B platoons stepped together on B roads of one SUMO simulation, the
-  Python-controlled batch through SWIG and through the C++ fast step against the batched floor (target >= 0.8
-  through the fast step).
-* :func:`bench_controllers`: sim-steps per second of every controller beside the floor, and the projected
-  paper-scale wall time.
-* :func:`bench_akhcfs_latency`: AK-HCFS decision latency on recorded platoon states.
+:func:`bench_cosim_vs_floor` and :func:`bench_batch_vs_floor` compare the Python-controlled throughput (alone, and
+batched through SWIG or the C++ fast step) with SUMO's own models; :func:`bench_controllers` measures every
+controller, :func:`bench_akhcfs_latency` AK-HCFS's decision latency. What each measures and its target:
+docs/architecture.md, section "Co-simulation benchmarks (`akhcfs_sumo.bench.cosim`)".
 """
 
 from __future__ import annotations

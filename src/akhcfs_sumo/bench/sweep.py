@@ -1,18 +1,9 @@
 """Benchmarks of the evaluation sweep (called from ``make bench``): throughput, parallel efficiency, memory.
 
-Every function runs real sweeps (:func:`akhcfs_sumo.sweep.run_sweep`, process backend) in a temporary folder on
-the shipped test events and returns a plain dict; rendering is the caller's. Timings come from the sweep's own
-records: each run's wall time is measured inside its worker (controller construction, the SUMO run, the metrics),
-the end-to-end time around the whole sweep (pool start-up and result writing included).
-
-* :func:`bench_throughput`: per controller, runs per minute and simulation steps per second per core (one worker);
-* :func:`bench_parallel_efficiency`: the same task list with 1 and 2 workers, efficiency = T1 / (2 T2);
-* :func:`project_paper_scale`: the wall time of the paper-scale evaluation (4,157,745 steps per controller) on
-  this machine from the two above;
-* :func:`bench_memory`: worker resident memory over a long sweep of cheap runs (CACC, first 100 steps), with
-  worker recycling off, at 100 and at 1000 finished runs.
-
-The machine's load average is recorded with each figure: other processes on a small machine skew them.
+:func:`bench_throughput`, :func:`bench_parallel_efficiency`, :func:`project_paper_scale` and :func:`bench_memory`
+run real sweeps in a temporary folder on the shipped test events and return plain dicts, timed by the sweep's own
+records, with the machine's load average. What each measures: docs/architecture.md, section "Sweep benchmarks
+(`akhcfs_sumo.bench.sweep`)".
 """
 
 from __future__ import annotations

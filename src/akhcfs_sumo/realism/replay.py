@@ -1,21 +1,9 @@
 """The replays of the realism check: the project's models in the place of the real followers of the OpenACC events.
 
-Two replays per event of a catalogue with recorded followers (:func:`akhcfs_sumo.data.openacc.load_reference`),
-both on the platoon model (:class:`~akhcfs_sumo.vehicles.platoon.PlatoonModel`: SUMO's IDM and the AV lag of
-Eq. 22, the formulas ``tests/test_cosim.py`` holds to SUMO within 1e-9 m) and both starting from the **real**
-state (speeds, spacings, accelerations at the event's first sample), not from the paper's 0.6 s initial condition:
-
-* **pairs** (:func:`replay_pair`): for each of the 4 real followers, its real predecessor replayed (the event's
-  leader for position 2, the real follower ahead for positions 3-5, its position the integral of its speed) and
-  one model in the follower's place: SUMO's IDM with Table 1's parameters (the project's humans) or a controller
-  driving an AV (CACC, ...). Compared with the real follower: spacing and speed RMSE, mean spacing bias.
-* **platoon** (:func:`replay_platoon`): the event's leader replayed and 4 model followers behind it, all humans
-  (``HHHH``) or all AVs of one controller (``AAAA``); how speed oscillations grow along the platoon compared with
-  the real one (string stability).
-
-Oscillation amplification (:func:`amplification`): the ratio of the L2 norms of the speed deviations from each
-event's mean speed, follower over leader, pooled over the events of a group (so quiet cruising events weigh
-little); above 1 the follower's speed swings more than its leader's.
+:func:`replay_pair` puts one model behind each real follower's real predecessor and :func:`replay_platoon` four
+model followers behind the real leader, both on the platoon model from the real first state;
+:func:`amplification` measures how speed oscillations grow. The replays and the measure: docs/openacc.md, section
+"The replays (`akhcfs_sumo.realism.replay`)".
 """
 
 from __future__ import annotations
