@@ -1,14 +1,8 @@
 """First use: an AK-HCFS experiment in a fresh environment (an empty numba cache), its wall time and peak memory.
 
-A new user's first AK-HCFS run compiles the kernels it calls before its first decision; later runs load them from
-numba's on-disk cache. :func:`bench_first_use` runs the same command twice in child processes, first with an
-empty cache folder (``NUMBA_CACHE_DIR`` pointed at a new temporary folder: nothing compiled before is seen), then
-again with the cache the first run wrote, and records each one's wall time and peak resident memory (the child's
-resource usage: the largest resident set of the process and of every process it waited for, the sweep's pool
-workers included, as GNU ``time -v`` reports it; read by a small launcher process, since Linux counts into a
-process's peak the memory of the process it was forked from until it executes the command) and, on Linux, the
-largest sum of the resident sets of the process tree at once (sampled from ``/proc`` every 0.2 s): what two
-workers compiling together need.
+:func:`bench_first_use` runs the same command twice in child processes, with an empty ``NUMBA_CACHE_DIR`` and then
+with the cache the first run wrote, and records each one's wall time and peak memory. How the memory is measured:
+docs/architecture.md, section "First use (`akhcfs_sumo.bench.first_use`)".
 """
 
 from __future__ import annotations

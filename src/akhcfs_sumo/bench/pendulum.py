@@ -1,14 +1,9 @@
 """TD3 calibration on gymnasium Pendulum-v1 and throughput against Stable-Baselines3's TD3.
 
-    python benchmarks/td3_pendulum.py                      # learning runs, seeds 0,1,2, 15000 steps
-    python benchmarks/td3_pendulum.py --preset paper       # the paper's network sizes and Table 2 values
-    python benchmarks/td3_pendulum.py --compare-sb3        # throughput, same env and hyperparameters
-    python benchmarks/td3_pendulum.py --smoke --out /tmp/x.json   # ~1500 steps, a few seconds
-
-Every run (one seed, or one throughput measurement) is a fresh subprocess with one torch thread, so runs do
-not share caches, allocator state or thread settings. Results are merged into ``--out`` (default
-benchmarks/td3_pendulum.json): the sections written by this invocation replace the old ones. The workers are
-:mod:`akhcfs_sumo.bench.pendulum_worker` (this package's TD3) and :mod:`akhcfs_sumo.bench.sb3_worker` (SB3).
+``benchmarks/td3_pendulum.py`` runs it: every run is a fresh subprocess with one torch thread, results are merged
+into ``--out`` (default benchmarks/td3_pendulum.json), and the workers are :mod:`akhcfs_sumo.bench.pendulum_worker`
+and :mod:`akhcfs_sumo.bench.sb3_worker`. The command lines: docs/td3.md, section "The calibration runner
+(`akhcfs_sumo.bench.pendulum`)".
 """
 
 from __future__ import annotations

@@ -1,14 +1,8 @@
 """One AK-HCFS decision (Fig. 1 a1): lookahead (Pseudo-code 2), Kalman (Pseudo-code 3), MCTS (Pseudo-code 4), blend.
 
-1. From the cloned state, the vehicles in front are predicted once (:func:`~akhcfs_sumo.controllers.lookahead.
-   front_rollout`) and the ego is rolled TD3-only and CACC-only up to M steps ahead, accumulating
-   ``R_X(t) = sum_{j<=t} gamma^(j-1) r_X,j``. N is the first t with ``R_CACC(t) > R_TD3(t)``; if there is
-   none, H = 0 and the TD3 action is used (Eq. 17's "else").
-2. The Kalman iteration gives P_N (:mod:`.kalman`).
-3. MCTS chooses the measurement noise R (:mod:`.mcts`), searching to depth N (or M; R21); the kernel is
-   ``akhcfs.mcts_kernel`` (``decided`` by default: the reference's choice with less work).
-4. Eqs. (16)-(17): ``H = P_N / (P_N + R)``, ``a = a_TD3 + H (a_CACC - a_TD3)``; with ``akhcfs.r_scale: p_n``
-   the chosen action r stands for R = r P_N (H = 1 / (1 + r) at every N).
+The lookahead finds N (or uses TD3 alone, Eq. 17's "else"), the Kalman iteration gives P_N (:mod:`.kalman`), MCTS
+chooses R (:mod:`.mcts`), and Eqs. (16)-(17) blend the TD3 and CACC actions with ``H = P_N / (P_N + R)``. The four
+steps: docs/paper_to_code.md, section "One AK-HCFS decision (`akhcfs_sumo.controllers.akhcfs.decision`)".
 """
 
 from __future__ import annotations
