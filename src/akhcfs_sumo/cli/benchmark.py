@@ -1,13 +1,9 @@
 """``akhcfs benchmark``: a versioned suite's runs of one controller and its score card (:mod:`akhcfs_sumo.suite`).
 
-The suite is checked against the installation first (data versions, SUMO major.minor, the default configuration's
-digest: :func:`~akhcfs_sumo.suite.definition.suite_mismatches`); a mismatch is refused in one line unless
-``--off-suite``, which runs and marks the card. The runs go through the sweep into one folder per track and site
-under ``<out>/<suite>/<entry>/`` (resumable), then ``card.json`` and ``card.md`` are written there from those
-folders. ``--make-suite ID`` only generates a suite file (a new version) from the installation, into the package's
-suite folder (or ``--out``).
-
-The parser of the command is :func:`akhcfs_sumo.cli.add_benchmark_parser`.
+The suite is checked against the installation first (refused on a mismatch unless ``--off-suite``), the runs go
+through the sweep, one folder per track and site, and ``card.json`` / ``card.md`` are written from them;
+``--make-suite ID`` only generates a suite file. The parser is :func:`akhcfs_sumo.cli.add_benchmark_parser`.
+Details: docs/benchmark.md, section "The command's module (`akhcfs_sumo.cli.benchmark`)".
 """
 
 from __future__ import annotations

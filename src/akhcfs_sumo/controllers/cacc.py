@@ -1,13 +1,9 @@
 """The CACC of Eqs. (3)-(5) (Milanes and Shladover 2014): kp 0.45, kd 0.25, t_hw 0.6 s.
 
-Eq. (5) spacing error ``e_k = x_front - x_ego - L - s_0 - t_hw * v_ego`` (``s_0`` = ``cacc.standstill_gap``,
-2 m by default, 0 for the literal Eq. (5), which aims at a zero bumper gap at standstill and so touches a
-stopped leader; paper_readings R7); Eq. (4) speed reference
-``v_ref = v_ego + kp * e_k + kd * de_k``; Eq. (3) acceleration ``a_CACC = (v_ref - v_ego) / dT``.
-``de_k`` is ``v_front - v_ego - t_hw * a_ego`` (analytic derivative of Eq. 5) or ``(e_k - e_{k-1}) / dT``
-(``cacc.e_dot``; paper_readings R7). The command is an action of Eq. (7), bounded to +-a_bound (R24), and then
-passes the lag of Eq. (22). These formulas are written only here; the compiled lookahead and the batched form
-(:class:`CACCDecider`, the analytic de/dt for every AV of a batch in one call) call their twins.
+Eq. (5) spacing error, Eq. (4) speed reference and Eq. (3) acceleration, bounded as an action of Eq. (7) and then
+passed through the lag of Eq. (22); these formulas are written only here, and the compiled lookahead and the batched
+form (:class:`CACCDecider`) call their twins. The formulas and their options (paper_readings R7, R24):
+docs/paper_to_code.md, section "The CACC (`akhcfs_sumo.controllers.cacc`)".
 """
 
 from __future__ import annotations

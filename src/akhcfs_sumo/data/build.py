@@ -1,13 +1,9 @@
 """Build the default catalogue from the dev sources, and :func:`load_events`, the single entry for ``--data PATH``.
 
-:func:`build_default_catalogue` reads every dev source under ``<shared>/data/ngsim`` (except the GPL TransFollower
-files), keeps events of at least 20 s in lanes 1-4 (where the lane is known), removes near-duplicate leader traces
-(:mod:`akhcfs_sumo.data.dedup`), splits 70/30 at random with a seed (:mod:`akhcfs_sumo.data.split`) and writes the
-catalogue with a ``MANIFEST.json`` (inputs with sha256 and upstream repository/commit, counts, de-duplication
-report, seed, data version). The build is deterministic: rebuilding gives the same bytes.
-
-:func:`load_events` accepts a catalogue folder, an original NGSIM trajectory file, or a simple per-event CSV in SI
-units (see ``docs/data_format.md``).
+:func:`build_default_catalogue` reads the dev sources, keeps, de-duplicates and splits their events and writes the
+catalogue with its ``MANIFEST.json``, deterministically; :func:`load_events` accepts a catalogue folder, an original
+NGSIM trajectory file or a per-event CSV in SI units. The build's steps: docs/data_format.md, section "The builder
+and the loader (`akhcfs_sumo.data.build`)".
 """
 
 from __future__ import annotations

@@ -1,13 +1,9 @@
 """Trajectory reconstruction: derivatives within contiguous runs and the Butterworth smoothing of positions.
 
-The paper reconstructs the NGSIM data with Dong et al. (2021, Physica A 583:126295), an EMD + Butterworth
-low-pass method, implemented in :mod:`akhcfs_sumo.data.reconstruction` (which builds on the filter and the
-kinematics here). :func:`smooth_trajectory` is only an **approximation** of it: a zero-phase Butterworth low-pass
-(``scipy.signal.filtfilt``) on the position, then consistent speed and acceleration (:func:`_kinematics`). It does
-not decompose the signal into intrinsic mode functions first, so it treats all frequencies above the cut-off alike.
-:func:`smooth_table` applies it to every contiguous run (one vehicle, consecutive frames) of an SI trajectory
-table (:func:`akhcfs_sumo.data.ngsim.read_ngsim_table`); it is the ``"butterworth"`` method of
-:func:`akhcfs_sumo.data.reconstruction.reconstruct_table`.
+:func:`smooth_trajectory` is a zero-phase Butterworth low-pass on the position with consistent speed and
+acceleration (:func:`_kinematics`), an approximation of the paper's EMD + Butterworth method of
+:mod:`akhcfs_sumo.data.reconstruction`; :func:`smooth_table` applies it to every contiguous run of an SI table. How
+it relates to the paper's method: docs/data_format.md, section "Butterworth smoothing (`akhcfs_sumo.data.smoothing`)".
 """
 
 from __future__ import annotations

@@ -1,13 +1,9 @@
 """Where the differences from the paper may come from: each reason written from the sweep's own records.
 
 :func:`reasons` writes the bullets that end the report's "Differences from the paper" from a
-:class:`~akhcfs_sumo.report.facts.ReportFacts` and the report's tables: the TD3 policy's training record, the
-recorded events' catalogue and leaders, the readings as the sweep's configurations set them, how the per-vehicle
-statistics are taken, the human drivers' model. Nothing in them is typed by hand except the notes of
-:data:`HAND_NOTES`: each is labelled as hand-written with the date it was written, holds no figure (every number
-of a report is computed; ``tests/test_report_truth.py`` checks it) and is added only where its condition on the
-facts holds. The report's whole text is then checked against the same facts (:mod:`~akhcfs_sumo.report.claims`).
-Nothing here is tuned to match the paper.
+:class:`~akhcfs_sumo.report.facts.ReportFacts` and the report's tables; only the labelled, dated notes of
+:data:`HAND_NOTES` are typed by hand, and none holds a figure. What the reasons draw on: docs/sweep.md, section
+"Where the differences may come from (`akhcfs_sumo.report.reasons`)".
 """
 
 from __future__ import annotations

@@ -1,13 +1,9 @@
 """The two compiled halves of one co-simulation step for every platoon of a batch.
 
-Slot ``b`` of a batch (:class:`~akhcfs_sumo.vehicles.platoon.BatchArrays`) holds one run (one platoon on its own
-SUMO road, :mod:`akhcfs_sumo.sim.batch`). A step of every active slot is :func:`prepare_step` (the AV commands
-through Eq. 7's bound and the lag of Eq. 22 into next speeds, the head's replayed speed) before SUMO's one
-``simulationStep``, and :func:`finish_step` after it (SUMO's positions and speeds written back, the performed
-accelerations, the trace row, the bumper-gap collision check). Together they are
-:meth:`akhcfs_sumo.sim.run.PlatoonRun.step` and the trace keeping of :func:`~akhcfs_sumo.sim.run.run_event`,
-operation for operation, so a run gives the same bits batched and alone
-(``tests/test_batch.py``).
+:func:`prepare_step` (before SUMO's one ``simulationStep``) and :func:`finish_step` (after it) step every active
+slot of a :class:`~akhcfs_sumo.vehicles.platoon.BatchArrays`, operation for operation as a run alone, so a run gives
+the same bits batched and alone (``tests/test_batch.py``). What each half does: docs/sweep.md, section "The compiled
+halves of a step (`akhcfs_sumo.sim.batch_step`)".
 """
 
 from __future__ import annotations

@@ -1,13 +1,9 @@
 """One writer per results folder: a second process writing the same folder is refused with one line.
 
-Two processes running into one folder would run the same runs twice and overwrite each other's tables. So every
-writer (``akhcfs evaluate``, ``akhcfs experiment``, :func:`~akhcfs_sumo.sweep.runner.run_sweep`) holds an
-exclusive lock on ``<out>/.writer.lock`` (``flock``) from before it looks at the folder until its tables are
-written; the file names the holder (pid, host, command, start time). A second writer finds the lock taken and
-stops before it writes anything, with one line naming the folder and the holder (:class:`FolderBusyError`, exit
-status 2). The kernel releases the lock when its process ends, however it ends (a killed writer leaves no stale
-lock), and the holder removes the file when it is done. The lock is re-entrant within a process (the CLI takes it,
-then ``run_sweep`` again). ``--dry-run`` only looks (:func:`holder`).
+Every writer holds an exclusive ``flock`` on ``<out>/.writer.lock`` until its tables are written; a second writer
+stops before writing anything with :class:`FolderBusyError` naming the holder, the kernel releases the lock however
+the process ends, and :func:`holder` only looks. Details: docs/sweep.md, section "One writer per folder
+(`akhcfs_sumo.sweep.lock`)".
 """
 
 from __future__ import annotations

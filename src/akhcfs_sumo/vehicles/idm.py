@@ -1,13 +1,8 @@
 """SUMO's IDM (``carFollowModel="IDM"``) one-step speed update, reproduced exactly (SUMO 1.28, Euler update).
 
-This is the update SUMO applies to a human driver at step length dt (with dt <= 0.25 s SUMO's internal IDM
-``stepping`` is one sub-step). Leader state is taken at the start of the step (SUMO plans all moves before
-executing any). See ``../shared/notes/sumo_facts.md``; ``tests/test_cosim.py`` holds the platoon model built on
-it to SUMO within 1e-9 over whole events.
-
-Eqs. (23)-(24) of the paper are the continuous IDM; SUMO adds the free-road branch, the speed limit, and the
-minimum next speed (braking limited by emergencyDecel), all reproduced here. This module is the only place
-these formulas are written; the compiled lookahead calls their twins (:mod:`akhcfs_sumo.jit`).
+The paper's Eqs. (23)-(24) with what SUMO adds (free-road branch, speed limit, minimum next speed), the only place
+these formulas are written; the compiled lookahead calls their twins (:mod:`akhcfs_sumo.jit`). How it follows SUMO's
+step: docs/paper_to_code.md, section "SUMO's IDM (`akhcfs_sumo.vehicles.idm`)".
 """
 
 from __future__ import annotations
