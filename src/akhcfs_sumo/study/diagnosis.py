@@ -34,17 +34,15 @@ from akhcfs_sumo.controllers.lookahead import (
 )
 from akhcfs_sumo.controllers.td3 import load_policy
 from akhcfs_sumo.data.event import Event
-from akhcfs_sumo.data.events import load_catalogue
 from akhcfs_sumo.errors import UserError
 from akhcfs_sumo.io import atomic_write_bytes, atomic_write_json, atomic_write_text
-from akhcfs_sumo.paths import DEFAULT_CATALOGUE
 from akhcfs_sumo.policy import actor_action, actor_workspace
-from akhcfs_sumo.provenance import check_clean_for_committed, code_version, now_iso, shown_path
+from akhcfs_sumo.provenance import code_version, now_iso, shown_path
 from akhcfs_sumo.sim.backend import make_backend
 from akhcfs_sumo.sim.run import run_event
 from akhcfs_sumo.stress import last_avoidable_step
 from akhcfs_sumo.study.evaluation import policy_overrides
-from akhcfs_sumo.study.extension import project_policies
+from akhcfs_sumo.study.finished import finished_study, project_policies
 from akhcfs_sumo.vehicles.platoon import HeadPredictor, PlatoonState, bumper_gap
 
 RUNS_PER_POLICY = 24
@@ -351,18 +349,9 @@ def write_page(study_dir: Path, decisions: pd.DataFrame, record: dict[str, Any])
 def run_diagnosis(study_dir: str | Path, progress: bool = True) -> Path:
     """``akhcfs study --diagnose``: trace a finished study's d500 failures and write ``<study>/diagnosis/``."""
     out = Path(study_dir)
-    need = [out / "study.json", out / "rescue.csv"]
-    for p in need:
-        if not p.is_file():
-            raise UserError(f"{p} does not exist: run `akhcfs study` for this folder first")
-    info = json.loads((out / "study.json").read_text())
-    if info.get("status") != "complete":
-        raise UserError(f"the study in {out} is not complete (status {info.get('status')!r}): finish it first")
-    check_clean_for_committed(out / "diagnosis", "diagnosis")
-    cat = load_catalogue(DEFAULT_CATALOGUE)
-    if cat.data_version != info.get("data_version"):
-        raise UserError(f"the catalogue's data version {cat.data_version} is not the study's "
-                        f"{info.get('data_version')}")
+    info, cat = finished_study(out, "diagnosis")
+    if not (out / "rescue.csv").is_file():
+        raise UserError(f"{out / 'rescue.csv'} does not exist: the study's analysis has not run")
     events = {e.event_id: e for e in cat.subset("test")}
     t0 = time.perf_counter()
 
@@ -370,7 +359,8 @@ def run_diagnosis(study_dir: str | Path, progress: bool = True) -> Path:
         if progress:
             print(f"\rdiagnosis: {i}/{n} runs traced", end="" if i < n else "\n", file=sys.stderr, flush=True)
 
-    decisions = trace_policies(out, events, pd.read_csv(out / "rescue.csv"), progress=tick)
+    failing = [p["name"] for p in project_policies(info) if p["name"].startswith(FAILING_PREFIX)]
+    decisions = trace_policies(out, events, pd.read_csv(out / "rescue.csv"), failing, progress=tick)
     pols = sorted(set(decisions["policy"]))
     shas = {p: hashlib.sha256((out / "policies" / f"{p}.pt").read_bytes()).hexdigest() for p in pols}
     record = {"command": "study --diagnose", "created": now_iso(), "code_version": code_version(),

@@ -11,21 +11,19 @@ study's event bootstrap), and two verdicts by the study's collision rule
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
-from akhcfs_sumo.data.build import load_data
 from akhcfs_sumo.errors import UserError
 from akhcfs_sumo.io import atomic_write_json, atomic_write_text
 from akhcfs_sumo.markdown import md_table
-from akhcfs_sumo.provenance import check_clean_for_committed, code_version, now_iso, shown_path
+from akhcfs_sumo.provenance import code_version, now_iso, shown_path
 from akhcfs_sumo.stats import BOOT_SEED, N_BOOT, EventBootstrap, rescue_row
 from akhcfs_sumo.study.evaluation import evaluate_policy
-from akhcfs_sumo.study.plan import PROJECT_AGENT
+from akhcfs_sumo.study.finished import finished_study, project_policies
 from akhcfs_sumo.study.verdict import COLLISION_RULE, collision_verdict
 from akhcfs_sumo.sweep import select_events
 
@@ -35,12 +33,6 @@ COLUMNS = ["policy", "kind", "seed", "policy_delay", "pairs", "td3_collisions", 
            "sf_collisions", "akhcfs_rescued", "akhcfs_harmed", "sf_rescued", "sf_rescued_lo", "sf_rescued_hi",
            "sf_harmed", "sf_harmed_lo", "sf_harmed_hi", "sf_vs_td3", "sf_vs_akhcfs"]
 """one row per distinct project policy (``extension.csv``)"""
-
-
-def project_policies(info: dict[str, Any]) -> list[dict[str, Any]]:
-    """The distinct policies of the project's agent in a study's ``study.json`` (no peer, no duplicate weights)."""
-    return [p for p in info.get("policies", []) if p.get("agent", PROJECT_AGENT) == PROJECT_AGENT
-            and not p.get("same_as")]
 
 
 def policy_row(boot: EventBootstrap, base_runs: pd.DataFrame, sf_runs: pd.DataFrame,
@@ -100,16 +92,7 @@ def run_extension(study_dir: str | Path, *, workers: int = 2, backend: str = "pr
     ``policies`` (names) limits it to some of the distinct project policies; the page then says which ran.
     """
     out = Path(study_dir)
-    if not (out / "study.json").is_file():
-        raise UserError(f"{out / 'study.json'} does not exist: run `akhcfs study` for this folder first")
-    info = json.loads((out / "study.json").read_text())
-    if info.get("status") != "complete":
-        raise UserError(f"the study in {out} is not complete (status {info.get('status')!r}): finish it first")
-    check_clean_for_committed(out / "extension", "extension")
-    cat = load_data(None)
-    if cat.data_version != info.get("data_version"):
-        raise UserError(f"the catalogue's data version {cat.data_version} is not the study's "
-                        f"{info.get('data_version')}")
+    info, cat = finished_study(out, "extension")
     ids = list(info["event_ids"])
     by_id = {e.event_id: e for e in select_events(cat, "test", None, None)}
     missing = [i for i in ids if i not in by_id]
