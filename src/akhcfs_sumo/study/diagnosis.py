@@ -294,17 +294,17 @@ def write_page(study_dir: Path, decisions: pd.DataFrame, record: dict[str, Any])
     atomic_write_text(out / "decisions.csv", decisions.to_csv(index=False, float_format="%.6g"))
     atomic_write_text(out / "summary.csv", table.to_csv(index=False, float_format="%.6g"))
     atomic_write_json(out / "diagnosis.json", {**record, "summary": table.to_dict(orient="records")})
-    fig = Figure(figsize=(10, 3.6))
+    fig = Figure(figsize=(10, 4.0))
     axes = fig.subplots(1, 2)
     labels = [f"{r.policy}\n({r.role})" for r in table.itertuples()]
     axes[0].bar(labels, table["share_N0"], color=["C3" if r == "failure" else "C0" for r in table["role"]])
-    axes[0].set_ylabel("share of decisions with N = 0 (TD3 alone)")
+    axes[0].set_ylabel("decisions with N = 0 (TD3 alone)")
     axes[0].set_ylim(0, 1)
     groups = [decisions.loc[(decisions["policy"] == r.policy) & (decisions["role"] == r.role), "front_error_m"]
               for r in table.itertuples()]
     axes[1].boxplot(groups, showfliers=False)
     axes[1].set_xticks(range(1, len(labels) + 1), labels)
-    axes[1].set_ylabel("front rollout: predicted - actual predecessor position at M [m]")
+    axes[1].set_ylabel("predecessor at M steps:\npredicted - actual [m]")
     for ax in axes:
         ax.tick_params(axis="x", labelsize=7)
     fig.tight_layout()
