@@ -265,7 +265,7 @@ def transient_tables(res: pd.DataFrame, runs: pd.DataFrame, controllers: Sequenc
 
     Per controller: the collisions at a step k < ``start_steps(dt)`` among all its collisions; over its AVs and
     over its human drivers, the share of sum |jerk| and of TTC-window steps in the window, beside the share of
-    the transitions that lie in the window (what a uniform spread would give). ``coverage`` counts the follower
+    the transitions that lie in the window (what a uniform spread would give). ``covered`` counts the follower
     rows that carry the window's columns (records written before the columns existed lack them). ``sim`` is the
     sweep's :func:`sim_settings` (its step length; its initial condition, ``paper`` where not recorded).
     ``onsets`` (stress events: event id -> the manoeuvre's onset step) counts the events whose manoeuvre starts
